@@ -1,52 +1,170 @@
-"""Build the FMUs into build/: `python -m cosim.build [--robot FILE] [--out DIR]`."""
+"""Build the FMUs and the closed loop: `python -m cosim.build [--robot NAME|FILE] [--out DIR]`.
+
+Writes uvms_plant.fmu, rac_controller.fmu and uvms_rac.ssp into DIR (default ./build) and a
+record of what they were built from, `uvms_cosim_build.json`. The files appear together: they
+are built in a temporary directory and moved in only when all are done.
+"""
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import site
 import sys
+import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_ROBOT = ROOT / "uvms" / "robots" / "paper.toml"
+from .errors import CosimError
+from .paths import SSP_DIR, cache_root, package_dir, version
+
+DEFAULT_ROBOT = "paper"
 SSP = "uvms_rac.ssp"  # the closed loop
+STAMP = "uvms_cosim_build.json"
+# Facade scripts fmus/<name>/<name>.py, one per FMU; the FMU is named after the facade's modelName.
+FACADES = ("uvms_plant", "rac_controller")
+# What the build key hashes: every such file of the packages, and the SSD template and parameter
+# sets. cosim is taken whole, not just the modules the build runs, so that no list can go stale;
+# a rebuild takes a second or two.
+KEYED_PACKAGES = ("uvms", "fmus", "cosim")
+SOURCE_SUFFIXES = (".py", ".c", ".h", ".toml", ".ssd", ".ssv")
 
-# Facade scripts, one per FMU; the FMU is named after the facade's modelName.
-FMUS = (
-    ROOT / "fmus" / "uvms_plant" / "uvms_plant.py",
-    ROOT / "fmus" / "rac_controller" / "rac_controller.py",
-)
+
+def shipped_robots() -> dict[str, Path]:
+    """The robot files that ship with uvms (uvms/robots/<name>.toml), by name."""
+    return {p.stem: p for p in sorted((package_dir("uvms") / "robots").glob("*.toml"))}
 
 
-def build(robot=DEFAULT_ROBOT, out=ROOT / "build", fmus=FMUS):
-    """Build every FMU for the robot file and the SSP archive of the closed loop (for a robot
-    with the interface's two arms R and L). Returns the `BuiltFmu`s and the SSP path (or None).
-    Raises RobotFileError."""
+def robot_file(robot) -> Path:
+    """The robot file a --robot argument names: a path, or the name of a shipped robot
+    (e.g. "dual_6dof"). Raises CosimError naming the choices."""
+    path = Path(robot)
+    if path.suffix or path.exists():
+        return path.absolute()
+    shipped = shipped_robots()
+    if str(robot) not in shipped:
+        raise CosimError(f"no robot file {robot} and no shipped robot of that name "
+                         f"(shipped: {', '.join(shipped)}; or give the path of a .toml file)")
+    return shipped[str(robot)]
+
+
+def facade_scripts() -> list[Path]:
+    return [package_dir("fmus") / name / f"{name}.py" for name in FACADES]
+
+
+def build_key(robot) -> str:
+    """`<version>-<hash>`: the package version and a hash of everything a build of `robot` from the
+    sources this process imports is made of, the Python environment included (the FMUs record
+    its interpreter and the versions of their runtime packages)."""
+    digest = hashlib.sha256()
+
+    def add(label, path: Path):
+        data = path.read_bytes()
+        digest.update(f"{label}:{len(data)}\n".encode())
+        digest.update(data)
+
+    for name in KEYED_PACKAGES:
+        root = package_dir(name)
+        for path in sorted(root.rglob("*")):
+            rel = path.relative_to(root)
+            # cosim/ssp is a link in a checkout and a directory when installed: taken below
+            if path.suffix in SOURCE_SUFFIXES and "__pycache__" not in rel.parts \
+                    and (name, rel.parts[0]) != ("cosim", SSP_DIR.name):
+                add(f"{name}/{rel.as_posix()}", path)
+    for path in sorted(SSP_DIR.iterdir()):
+        if path.suffix in SOURCE_SUFFIXES:
+            add(f"ssp/{path.name}", path)
+    add("robot", robot_file(robot))
+    # what is installed, by the names of the metadata directories (name-version.dist-info)
+    site_dirs = [Path(d) for d in (*site.getsitepackages(), site.getusersitepackages()) if os.path.isdir(d)]
+    installed = sorted(p.name for d in site_dirs for p in d.iterdir() if p.suffix in (".dist-info", ".egg-info"))
+    digest.update("\n".join([sys.version, sys.prefix, *installed]).encode())
+    return f"{version()}-{digest.hexdigest()[:16]}"
+
+
+def cache_dir(robot=DEFAULT_ROBOT) -> Path:
+    """Where `python -m cosim.run` keeps the build of `robot` it runs: one directory per key, so
+    that two versions or source trees never mix."""
+    return cache_root() / f"build-{build_key(robot)}"
+
+
+def read_stamp(directory) -> dict | None:
+    try:
+        return json.loads((Path(directory) / STAMP).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def is_current(directory, robot=DEFAULT_ROBOT) -> bool:
+    """True when `directory` holds a complete build of `robot` from the sources imported here."""
+    stamp = read_stamp(directory)
+    return (stamp is not None and stamp.get("key") == build_key(robot)
+            and all((Path(directory) / name).is_file() for name in stamp.get("files", ())))
+
+
+def build(robot=DEFAULT_ROBOT, out="build"):
+    """Build every FMU for the robot (a name or a file) and the SSP archive of the closed loop
+    (for a robot with the interface's two arms R and L) into `out`. Returns the `BuiltFmu`s and
+    the SSP path (or None). Raises CosimError, RobotFileError, OSError."""
     import uvms
     from fmus.common.build import build_fmu
 
-    # Validate before any build work, with the file's own error message; a bare name ("paper")
-    # means a file of uvms/robots.
-    description = uvms.load_robot(robot)
-    robot_file = Path(description.source).resolve()
-    built = [build_fmu(script, robot_file, out) for script in fmus]
-    by_name = {fmu.path.stem: fmu.path for fmu in built}
+    # Validate before any build work, with the file's own error message.
+    robot_path = robot_file(robot)
+    description = uvms.load_robot(robot_path)
+    out = Path(out).absolute()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".{out.name}-", dir=out.parent) as tmp:
+        stage = Path(tmp) / out.name
+        built = [build_fmu(script, robot_path, stage) for script in facade_scripts()]
+        ssp = _pack_closed_loop(description, robot_path, {fmu.path.stem: fmu.path for fmu in built}, stage)
+        (stage / STAMP).write_text(json.dumps({
+            "key": build_key(robot), "version": version(), "robot": str(robot),
+            "files": [p.name for p in sorted(stage.iterdir())]}, indent=1))
+        _publish(stage, out)
+    built = [dataclasses.replace(fmu, path=out / fmu.path.name) for fmu in built]
+    return built, ssp and out / ssp.name
+
+
+def _pack_closed_loop(description, robot_path, fmus, out):
     joints = {arm.name: len(arm.links) for arm in description.arms}
-    if not {"uvms_plant", "rac_controller"} <= by_name.keys() or set(joints) != {"R", "L"}:
-        return built, None
-    from cosim.ssd_write import system_structure
-    from cosim.ssp_pack import pack_ssp
+    if not {"uvms_plant", "rac_controller"} <= fmus.keys() or set(joints) != {"R", "L"}:
+        return None
+    from .ssd_write import system_structure
+    from .ssp_pack import pack_ssp
 
     # ssp/SystemStructure.ssd is the generated SSD of the default robot; others get theirs here
-    ssd = None if robot_file == DEFAULT_ROBOT else system_structure(joints["R"], joints["L"])
-    ssp = pack_ssp(Path(out) / SSP, plant_fmu=by_name["uvms_plant"], controller_fmu=by_name["rac_controller"],
-                   ssd=ssd)
-    return built, ssp
+    ssd = None if robot_path == robot_file(DEFAULT_ROBOT) else system_structure(joints["R"], joints["L"])
+    return pack_ssp(out / SSP, plant_fmu=fmus["uvms_plant"], controller_fmu=fmus["rac_controller"], ssd=ssd)
+
+
+def _publish(stage: Path, out: Path) -> None:
+    """Move the finished build in `stage` to `out` so that no reader sees half of it: a rename
+    of the whole directory where `out` does not exist yet (the cache), else file by file with
+    the stamp, which readers check first, removed before and written last."""
+    try:
+        stage.rename(out)
+        return
+    except OSError:
+        if not out.is_dir():
+            raise
+    if read_stamp(out) == read_stamp(stage):
+        return      # another process has just published the same build
+    (out / STAMP).unlink(missing_ok=True)
+    for path in stage.iterdir():
+        if path.name != STAMP:
+            os.replace(path, out / path.name)
+    os.replace(stage / STAMP, out / STAMP)
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.build", description=__doc__)
-    parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT,
-                        help="robot description file (default: %(default)s)")
-    parser.add_argument("--out", type=Path, default=ROOT / "build", help="output directory (default: %(default)s)")
+    parser = argparse.ArgumentParser(prog="python -m cosim.build", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robot", default=DEFAULT_ROBOT, metavar="NAME|FILE",
+                        help=f"a shipped robot by name ({', '.join(shipped_robots())}) or a robot file "
+                             f"(default: %(default)s)")
+    parser.add_argument("--out", type=Path, default=Path("build"), metavar="DIR",
+                        help="output directory (default: ./build)")
     args = parser.parse_args(argv)
 
     from uvms import RobotFileError
@@ -56,6 +174,13 @@ def main(argv=None) -> int:
     except RobotFileError as exc:
         print(f"cosim.build: bad robot file: {exc}", file=sys.stderr)
         return 2
+    except CosimError as exc:
+        print(f"cosim.build: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"cosim.build: cannot write {args.out}: {exc.strerror or exc}"
+              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        return 1
     for fmu in built:
         print(f"built {fmu.path} (robot {args.robot}, {fmu.variables} variables, bundle {fmu.bundle_id[:12]})")
     if ssp:

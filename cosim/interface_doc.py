@@ -12,9 +12,10 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_FMUS = (ROOT / "build" / "uvms_plant.fmu", ROOT / "build" / "rac_controller.fmu")
-DEFAULT_OUT = ROOT / "docs" / "interface.md"
+# relative to the current directory: the repository's root, where `python -m cosim.build` puts the
+# FMUs in build/ and this file is docs/interface.md
+DEFAULT_FMUS = (Path("build") / "uvms_plant.fmu", Path("build") / "rac_controller.fmu")
+DEFAULT_OUT = Path("docs") / "interface.md"
 ORDER = {"input": 0, "output": 1, "parameter": 2, "calculatedParameter": 3, "local": 4, "independent": 5}
 
 HEADER = """# FMU interface (generated)
@@ -101,6 +102,7 @@ def main(argv=None) -> int:
         print(f"cosim.interface_doc: no such FMU: {', '.join(missing)} (python -m cosim.build makes them)",
               file=sys.stderr)
         return 1
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(interface_markdown(args.fmus))
     print(f"wrote {args.out}")
     return 0

@@ -1,6 +1,7 @@
 """python -m cosim.run [SSP] [options]: run the closed loop and write results, summary, figures.
 
-Without SSP, builds what is missing (`python -m cosim.build`) and runs build/uvms_rac.ssp.
+Without SSP, runs the closed loop of the default robot (or --robot), built first when the
+per-user cache (or --build-dir) holds no build of the current sources.
 Exit codes: 0 done, 1 the run or its set-up failed (one line on stderr says why), 2 bad usage.
 """
 
@@ -10,12 +11,11 @@ import sys
 import time
 from pathlib import Path
 
+from . import build
 from .errors import CosimError
 from .master import COUPLINGS, simulate
+from .paths import cache_root, results_dir
 from .results import OUTPUT_FILES, summary_table, write_results, write_summary
-
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SSP = ROOT / "build" / "uvms_rac.ssp"
 
 
 class ProgressBar:
@@ -49,7 +49,12 @@ def _parse_set(text):
 
 def parser():
     p = argparse.ArgumentParser(prog="python -m cosim.run", description=__doc__.splitlines()[0])
-    p.add_argument("ssp", nargs="?", help=f"an .ssp archive, an SSD directory or an .ssd file (default {DEFAULT_SSP.relative_to(ROOT)})")
+    p.add_argument("ssp", nargs="?", help="an .ssp archive, an SSD directory or an .ssd file "
+                                          "(default: the closed loop of --robot, built if needed)")
+    p.add_argument("--robot", metavar="NAME|FILE",
+                   help=f"without SSP: a shipped robot by name ({', '.join(build.shipped_robots())}) or a "
+                        f"robot file (default {build.DEFAULT_ROBOT})")
+    p.add_argument("--build-dir", metavar="DIR", help=f"without SSP: build it here (default: {cache_root()})")
     p.add_argument("--plant", help="plant FMU replacing the system's")
     p.add_argument("--controller", help="controller FMU replacing the system's")
     p.add_argument("--stop-time", type=float, help="stop time [s] (default: the SSD's)")
@@ -59,36 +64,33 @@ def parser():
     p.add_argument("--parameter-set", help="parameter set bound in the SSD (default: the first, 'paper')")
     p.add_argument("--set", dest="overrides", action="append", type=_parse_set, default=[],
                    metavar="COMPONENT.VARIABLE=VALUE", help="set a parameter (repeatable)")
-    p.add_argument("--out", help="output directory (default results/<parameter set>)")
+    p.add_argument("--out", help="output directory (default ./results/<parameter set>)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     p.add_argument("--debug", action="store_true", help="show FMU log messages and tracebacks")
     return p
 
 
-def _sources_newer_than(target):
-    """True when a file the FMUs are built from changed after `target` was written."""
-    built = target.stat().st_mtime
-    sources = [p for d in ("uvms", "fmus", "ssp") for p in (ROOT / d).rglob("*")
-               if p.suffix in (".py", ".toml", ".c", ".ssd", ".ssv")]
-    return any(p.stat().st_mtime > built for p in sources)
-
-
-def _build_default(quiet=False):
-    """Make build/uvms_rac.ssp with the FMU build when it is missing or older than its sources.
+def _build_default(quiet=False, robot=None, build_dir=None):
+    """The closed loop of `robot` (default: the paper's), built into `build_dir` (default: its
+    directory in the per-user cache) unless that holds a build of the current sources already.
 
     The build runs in its own process: it imports uvms and fmus.common, and in this process they
     would be the copies every FMU of the run shares (see cosim/units.py).
     """
-    if DEFAULT_SSP.is_file() and not _sources_newer_than(DEFAULT_SSP):
-        return DEFAULT_SSP
-    done = subprocess.run([sys.executable, "-m", "cosim.build"], cwd=ROOT,
+    robot = robot or build.DEFAULT_ROBOT
+    target = Path(build_dir).absolute() if build_dir else build.cache_dir(robot)
+    if build.is_current(target, robot):
+        return target / build.SSP
+    done = subprocess.run([sys.executable, "-m", "cosim.build", "--robot", str(robot), "--out", str(target)],
                           stdout=subprocess.DEVNULL if quiet else None)
     if done.returncode:
-        raise CosimError(f"python -m cosim.build failed (exit code {done.returncode}), so {DEFAULT_SSP} is missing")
-    if not DEFAULT_SSP.is_file():
-        raise CosimError(f"python -m cosim.build ran but did not produce {DEFAULT_SSP}")
-    return DEFAULT_SSP
+        raise CosimError(f"python -m cosim.build failed (exit code {done.returncode}), so there is no "
+                         f"{target / build.SSP}")
+    if not (build.is_current(target, robot) and (target / build.SSP).is_file()):
+        raise CosimError(f"python -m cosim.build ran but did not produce {target / build.SSP} "
+                         f"from the sources this process imports")
+    return target / build.SSP
 
 
 def _clear(out_dir):
@@ -98,8 +100,8 @@ def _clear(out_dir):
 
 
 def run(args):
-    ssp = Path(args.ssp) if args.ssp else _build_default(args.quiet)
-    out_dir = Path(args.out) if args.out else ROOT / "results" / (args.parameter_set or "paper")
+    ssp = Path(args.ssp) if args.ssp else _build_default(args.quiet, args.robot, args.build_dir)
+    out_dir = Path(args.out) if args.out else results_dir(args.parameter_set or "paper")
     out_dir.mkdir(parents=True, exist_ok=True)
     _clear(out_dir)
     progress = None
@@ -133,7 +135,10 @@ def run(args):
 
 
 def main(argv=None):
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if args.ssp and (args.robot or args.build_dir):
+        p.error("--robot and --build-dir choose the default system: give them without SSP")
     try:
         run(args)
     except CosimError as e:

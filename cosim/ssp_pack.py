@@ -9,9 +9,8 @@ The FMU build calls `pack_ssp` once both FMUs exist:
 import zipfile
 from pathlib import Path
 
+from .paths import SSP_DIR
 from .ssd_write import COMPONENTS
-
-SSP_DIR = Path(__file__).resolve().parent.parent / "ssp"
 
 
 def pack_ssp(dest, *, plant_fmu, controller_fmu, ssp_dir=SSP_DIR, ssd=None):

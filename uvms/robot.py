@@ -211,6 +211,11 @@ def load_robot(path) -> RobotDescription:
     """Read and validate a robot file; a bare name ("paper") means uvms/robots/<name>.toml."""
     path = Path(path)
     if not path.suffix and not path.exists():
+        shipped = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
+        if str(path) not in shipped:
+            # not the path of the installed package: the user has no business there
+            raise RobotFileError(f"robot file {path} does not exist, nor a shipped robot of that name "
+                                 f"({', '.join(shipped)})")
         path = ROBOTS_DIR / f"{path}.toml"
     if not path.is_file():
         raise RobotFileError(f"robot file {path} does not exist")

@@ -188,8 +188,7 @@ def test_process_exit_code_and_no_traceback(tmp_path):
 
 
 def test_no_argument_without_a_build(capsys, monkeypatch, tmp_path):
-    monkeypatch.setattr(cli, "DEFAULT_SSP", tmp_path / "build" / "uvms_rac.ssp")
-    monkeypatch.setattr(cli, "ROOT", tmp_path)
+    monkeypatch.setenv("UVMS_COSIM_CACHE", str(tmp_path))
     monkeypatch.setattr(cli.subprocess, "run", lambda *a, **k: subprocess.CompletedProcess(a, 0))
     code, _, err = run(capsys, "--quiet")
-    assert code == 1 and "python -m cosim.build ran but did not produce" in err
+    assert code == 1 and "python -m cosim.build ran but did not produce" in err and str(tmp_path) in err

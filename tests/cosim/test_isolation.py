@@ -5,7 +5,8 @@ import subprocess
 import sys
 
 MODULES = ("cosim", "cosim.master", "cosim.run", "cosim.ssd", "cosim.ssd_write", "cosim.ssp_pack",
-           "cosim.results", "cosim.plots", "cosim.interface", "cosim.check", "cosim.crosscheck")
+           "cosim.results", "cosim.plots", "cosim.interface", "cosim.check", "cosim.crosscheck", "cosim.build",
+           "cosim.paths")
 
 
 def test_master_modules_import_no_bundled_package():
