@@ -49,8 +49,13 @@ def robot_file(robot) -> Path:
     return shipped[str(robot)]
 
 
+def fmus_dir() -> Path:
+    """The directory of the namespace package fmus the build imports fmus.common from."""
+    return package_dir("fmus", "common/__init__.py")
+
+
 def facade_scripts() -> list[Path]:
-    return [package_dir("fmus") / name / f"{name}.py" for name in FACADES]
+    return [fmus_dir() / name / f"{name}.py" for name in FACADES]
 
 
 def build_key(robot) -> str:
@@ -65,7 +70,7 @@ def build_key(robot) -> str:
         digest.update(data)
 
     for name in KEYED_PACKAGES:
-        root = package_dir(name)
+        root = fmus_dir() if name == "fmus" else package_dir(name)
         for path in sorted(root.rglob("*")):
             rel = path.relative_to(root)
             # cosim/ssp is a link in a checkout and a directory when installed: taken below

@@ -250,6 +250,8 @@ write_csv(out, result)
 def replay(model_dir, out_csv):
     """Run the FMU of `model_dir` alone in FMPy (REPLAY) and write its signals to `out_csv`;
     raises CosimError with the FMU's messages if it fails."""
+    # absolute: the replay runs in the model's directory
+    model_dir, out_csv = Path(model_dir).absolute(), Path(out_csv).absolute()
     run = subprocess.run([sys.executable, "-c", REPLAY, str(model_dir), str(out_csv)],
                          cwd=model_dir, capture_output=True, text=True, timeout=900)
     if run.returncode != 0:

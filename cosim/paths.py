@@ -31,15 +31,16 @@ def results_dir(name: str) -> Path:
     return Path.cwd() / "results" / name
 
 
-def package_dir(name: str) -> Path:
+def package_dir(name: str, holding: str = "__init__.py") -> Path:
     """The directory of package `name` as this process would import it, found without importing
     it (the master must not import what the FMUs bundle: tests/cosim/test_isolation.py). For a
-    namespace package (fmus) the first of its directories, where its subpackages are found."""
+    namespace package (fmus), the first of its directories that holds `holding`, as the import
+    of a subpackage would pick it (an empty one left by an uninstalled wheel does not)."""
     spec = importlib.util.find_spec(name)
-    dirs = [Path(p) for p in (spec.submodule_search_locations or []) if Path(p).is_dir()] if spec else []
-    if not dirs:
-        raise ModuleNotFoundError(f"package {name} is not installed")
-    return dirs[0]
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        if (Path(location) / holding).is_file():
+            return Path(location)
+    raise ModuleNotFoundError(f"package {name} (with {holding}) is not installed")
 
 
 def version() -> str:
