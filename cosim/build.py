@@ -77,6 +77,9 @@ def build_key(robot) -> str:
             if path.suffix in SOURCE_SUFFIXES and "__pycache__" not in rel.parts \
                     and (name, rel.parts[0]) != ("cosim", SSP_DIR.name):
                 add(f"{name}/{rel.as_posix()}", path)
+    if not SSP_DIR.is_dir():
+        raise CosimError(f"{SSP_DIR} is not a directory: in a checkout it is a link to ssp/ (a Git "
+                         f"checkout without symbolic links leaves a file there)")
     for path in sorted(SSP_DIR.iterdir()):
         if path.suffix in SOURCE_SUFFIXES:
             add(f"ssp/{path.name}", path)
