@@ -186,8 +186,7 @@ def main(argv=None) -> int:
         print(f"cosim.build: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"cosim.build: cannot write {args.out}: {exc.strerror or exc}"
-              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        print(f"cosim.build: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     for fmu in built:
         print(f"built {fmu.path} (robot {args.robot}, {fmu.variables} variables, bundle {fmu.bundle_id[:12]})")

@@ -14,7 +14,7 @@ from pathlib import Path
 from . import build
 from .errors import CosimError
 from .master import COUPLINGS, simulate
-from .paths import cache_root, results_dir
+from .paths import CACHE_ENV, cache_root, results_dir
 from .results import OUTPUT_FILES, summary_table, write_results, write_summary
 
 
@@ -85,8 +85,9 @@ def _build_default(quiet=False, robot=None, build_dir=None):
     done = subprocess.run([sys.executable, "-m", "cosim.build", "--robot", str(robot), "--out", str(target)],
                           stdout=subprocess.DEVNULL if quiet else None)
     if done.returncode:
+        where = "" if build_dir else f"; {CACHE_ENV}=DIR or --build-dir DIR builds elsewhere"
         raise CosimError(f"python -m cosim.build failed (exit code {done.returncode}), so there is no "
-                         f"{target / build.SSP}")
+                         f"{target / build.SSP}{where}")
     if not (build.is_current(target, robot) and (target / build.SSP).is_file()):
         raise CosimError(f"python -m cosim.build ran but did not produce {target / build.SSP} "
                          f"from the sources this process imports")

@@ -41,6 +41,9 @@ class Installation:
         self.env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
         self.env[CACHE_ENV] = str(self.cache)
 
+    def pip(self, *args):
+        check([sys.executable, "-m", "pip", "--python", self.python, "-q", *args], env=self.env, timeout=900)
+
     def run(self, cwd, *args, expect=0):
         done = subprocess.run([str(self.python), *map(str, args)], cwd=cwd, env=self.env,
                               capture_output=True, text=True, timeout=600)
@@ -67,10 +70,11 @@ def installed(source_copy, tmp_path_factory) -> Installation:
     tmp = tmp_path_factory.mktemp("wheel")
     check([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", tmp / "dist", source_copy])
     [wheel] = (tmp / "dist").glob("uvms_cosim-*.whl")
-    check([sys.executable, "-m", "venv", tmp / "venv"])
-    check([tmp / "venv" / "bin" / "python", "-m", "pip", "install", "-q", wheel], timeout=900,
-          env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
-    return Installation(tmp / "venv", tmp)
+    # Without pip of its own (a Debian Python has no ensurepip); this pip installs into it.
+    check([sys.executable, "-m", "venv", "--without-pip", tmp / "venv"])
+    installation = Installation(tmp / "venv", tmp)
+    installation.pip("install", wheel)
+    return installation
 
 
 def site_packages(installation) -> Path:
@@ -125,8 +129,7 @@ def test_every_command_from_an_empty_directory(installed):
 
 
 def test_editable_install_writes_under_the_current_directory_too(installed, source_copy):
-    check([installed.python, "-m", "pip", "install", "-q", "--no-deps", "-e", source_copy],
-          env=installed.env, timeout=600)
+    installed.pip("install", "--no-deps", "-e", source_copy)
     before = snapshot(source_copy)
     work = installed.empty_dir("work_editable")
     where = installed.run(work, "-c", "import cosim, uvms; print(cosim.__file__, uvms.__file__)")
