@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..master import lost_exception_report
-from . import Outcome
+from . import STATUS_RULE, Outcome, checker_error
 
 STEPS = 24                      # communication steps of a reference run
 WORKER_TIMEOUT = 300.0          # s, for all the checks one worker runs
@@ -66,6 +66,15 @@ class Log:
                 and not lost_exception_report(text)]
 
 
+class FmuFailure(Exception):
+    """The FMU could not be loaded or instantiated: its failure, not the checker's."""
+
+
+# Output types a run reads back, and how: every value is kept as a float64 (exact for the
+# 32-bit Integers and Enumerations of FMI 2.0 and for Booleans).
+OUTPUT_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+
+
 class Fmu:
     """One FMU file, extracted once, as the worker instantiates it."""
 
@@ -78,9 +87,11 @@ class Fmu:
         self.md = read_model_description(str(path))
         self.dir = extract(str(path), unzipdir=tempfile.mkdtemp(dir=workdir))
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.outputs = [v for v in self.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        self.outputs = [v for kind in OUTPUT_TYPES for v in self.md.modelVariables
+                        if v.causality == "output" and v.type == kind]
+        self.out_vrs_by_type = {kind: [v.valueReference for v in self.outputs if v.type == kind]
+                                for kind in OUTPUT_TYPES}
         self.inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
-        self.out_vrs = [v.valueReference for v in self.outputs]
         self.in_vrs = [v.valueReference for v in self.inputs]
         self.in_start = np.array([float(v.start or 0.0) for v in self.inputs])
         cs = self.md.coSimulation
@@ -90,6 +101,7 @@ class Fmu:
         self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
         self.get_set_state = bool(cs.canGetAndSetFMUstate)
         self.serialize_state = bool(cs.canSerializeFMUstate)
+        self.only_once = bool(cs.canBeInstantiatedOnlyOncePerProcess)
         self.pythonfmu = (self.md.generationTool or "").startswith("PythonFMU")
         unknown = [n for n in parameters if n not in self.variables]
         if unknown:
@@ -118,10 +130,13 @@ class Fmu:
         from fmpy.fmi2 import FMU2Slave
 
         self.counter += 1
-        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                          modelIdentifier=self.md.coSimulation.modelIdentifier,
-                          instanceName=f"{label}{self.counter}")
-        slave.instantiate(loggingOn=True)
+        try:
+            slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                              modelIdentifier=self.md.coSimulation.modelIdentifier,
+                              instanceName=f"{label}{self.counter}")
+            slave.instantiate(loggingOn=True)
+        except Exception as exc:                # FMPy raises plain Exceptions for both
+            raise FmuFailure(f"{exc}") from exc
         return Instance(self, slave)
 
 
@@ -145,7 +160,13 @@ class Instance:
         return self
 
     def outputs(self) -> np.ndarray:
-        return np.array(self.slave.getReal(self.fmu.out_vrs)) if self.fmu.out_vrs else np.zeros(0)
+        getters = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
+                   "Enumeration": self.slave.getInteger, "Boolean": self.slave.getBoolean}
+        values = []
+        for kind, vrs in self.fmu.out_vrs_by_type.items():
+            if vrs:
+                values += getters[kind](vrs)
+        return np.array(values, dtype=float)
 
     def step(self, k, t, h, offset=0) -> np.ndarray:
         """Set the inputs of point k, step from t by h, return the outputs."""
@@ -209,16 +230,25 @@ class Context:
 
 
 def check_calling_sequence(c: Context):
+    """Every call of the standard sequence, from the start values, succeeds (a call that fails
+    raises FMICallException: the worker reports the function and status)."""
     fmu = c.fmu
-    rows = fresh_run(fmu, grid(fmu), label="sequence")
+    fresh_run(fmu, grid(fmu), label="sequence")
+    return True, (f"instantiate, setupExperiment, enter/exitInitializationMode, {STEPS} × (set inputs, "
+                  f"doStep of {fmu.h:g} s, get {len(fmu.outputs)} outputs), terminate, freeInstance: "
+                  f"fmi2OK or fmi2Warning")
+
+
+def check_clean_run(c: Context):
+    fmu = c.fmu
+    rows = fresh_run(fmu, grid(fmu), label="clean")
     if not np.isfinite(rows).all():
         row, col = map(int, np.argwhere(~np.isfinite(rows))[0])
         return False, f"{fmu.outputs[col].name} = {rows[row, col]} after step {row}"
     complaints = c.log.complaints()
     if complaints:
-        return False, f"calls succeeded but the FMU logged: {complaints[0]}"
-    return True, (f"instantiate, setupExperiment, enter/exitInitializationMode, {STEPS} doStep of "
-                  f"{fmu.h:g} s, terminate, freeInstance: all fmi2OK, {len(fmu.outputs)} outputs finite")
+        return False, f"the calls succeeded but the FMU logged: {complaints[0]}"
+    return True, f"{len(fmu.outputs)} outputs finite at {STEPS + 1} points, nothing logged at Discard level or worse"
 
 
 def check_reset(c: Context):
@@ -267,6 +297,8 @@ def _compare_interleaved(groups, points, what):
 
 def check_instances(c: Context):
     fmu, points = c.fmu, grid(c.fmu)
+    if fmu.only_once:
+        return None, "canBeInstantiatedOnlyOncePerProcess is true"
     return _compare_interleaved([[(fmu, 0), (fmu, 1)], [(fmu, 0), (fmu, 1), (fmu, 2)]], points,
                                 f"2 and 3 instances stepped in turn, each fed its own inputs, equal "
                                 f"bit for bit to each run alone ({len(points)} steps)")
@@ -276,6 +308,8 @@ def check_instances_with_partner(c: Context):
     if c.partner is None:
         return None, "no --with FMU given"
     fmu, partner = c.fmu, c.partner
+    if fmu.only_once or partner.only_once:
+        return None, "canBeInstantiatedOnlyOncePerProcess is true"
     h = max(fmu.h, partner.h)
     points = [(k, k * h, h) for k in range(STEPS)]
     return _compare_interleaved([[(fmu, 0), (partner, 0), (fmu, 1)]], points,
@@ -290,6 +324,8 @@ def check_variable_step(c: Context):
     fmu = c.fmu
     if not fmu.variable_step:
         return None, "canHandleVariableCommunicationStepSize is false"
+    if not fmu.outputs:
+        return None, "the FMU has no output to compare"
     fixed = [(k, k * fmu.h, fmu.h) for k in range(STEPS // 2)]
     split = []
     for k, t, h in fixed:
@@ -311,7 +347,9 @@ def check_variable_step(c: Context):
 
 def _refusal(c: Context, action, names=()):
     """Run `action(instance)` on a fresh instance; it must fail with a log message (naming
-    `names` if given) and leave a host that frees the instance and still runs another one."""
+    `names` if given) and leave a host that frees the instance and still runs another one.
+    Whether the FMU must refuse is the check's basis; that a refusal comes with a message and
+    leaves other instances working is FMI 2.0 §2.1.3 for every fmi2Error or fmi2Discard."""
     from fmpy.fmi1 import FMICallException
 
     fmu = c.fmu
@@ -323,19 +361,26 @@ def _refusal(c: Context, action, names=()):
     except FMICallException as exc:
         status, function = exc.status, exc.function
     complaints = c.log.complaints(mark)
-    instance.free()
-    gc.collect()            # a double release inside the FMU shows up here, in this check
-    fresh_run(fmu, grid(fmu, 2), label="after")
+    try:
+        instance.free()
+        gc.collect()            # a double release inside the FMU shows up here, in this check
+        fresh_run(fmu, grid(fmu, 2), label="after")
+    except (FMICallException, FmuFailure) as exc:
+        if status in (2, 3):
+            return False, (f"{function} → {_status_name(status)}, then freeing the instance and running "
+                           f"a fresh one failed: {exc}"), STATUS_RULE
+        raise
     if status is None:
         return False, "accepted without complaint" + (f" (it logged: {complaints[0]})" if complaints else "")
     accepted = status in (2, 3) or (status == 4 and fmu.pythonfmu)
     if not accepted:
         return False, f"{function} returned {_status_name(status)}; fmi2Error or fmi2Discard expected"
+    if not complaints:
+        return False, f"{function} returned {_status_name(status)} without calling the logger", STATUS_RULE
     named = [m for m in complaints if all(n in m for n in names)]
     if not named:
-        return False, (f"{function} returned {_status_name(status)} but logged no message"
-                       + (f" naming {', '.join(names)}" if names else "")
-                       + (f" (it logged: {complaints[0]})" if complaints else ""))
+        return False, (f"{function} returned {_status_name(status)} but logged no message naming "
+                       f"{', '.join(names)} (it logged: {complaints[0]})")
     note = " (PythonFMU 0.7.0 reports every exception as fatal)" if status == 4 else ""
     return True, f"{function} → {_status_name(status)}{note}: {named[0]}; instance freed, host alive"
 
@@ -409,22 +454,35 @@ def check_fixed_parameter_after_initialisation(c: Context):
     return _refusal(c, lambda i: (i.initialise(), i.set({name: start * 1.5 + 1.0})), [name])
 
 
-def check_out_of_range_parameter(c: Context):
-    """The role's bounded parameters, else the declared min/max of the first bounded one."""
-    values = {n: v for n, v in OUT_OF_RANGE.get(c.role, {}).items() if n in c.fmu.variables}
-    if not values:
-        for v in c.fmu.md.modelVariables:
-            if v.causality == "parameter" and v.type == "Real" and (v.min is not None or v.max is not None):
-                values = {v.name: float(v.min) - 1.0 - abs(float(v.min)) if v.min is not None
-                          else float(v.max) + 1.0 + abs(float(v.max))}
-                break
-    if not values:
-        return None, "no --role and no parameter with a declared min or max"
+def _out_of_range(c: Context, values):
     results = []
     for name, value in values.items():
-        ok, message = _refusal(c, _initialise_with(c, name, value), [name])
+        ok, message, *basis = _refusal(c, _initialise_with(c, name, value), [name])
+        if basis:
+            return False, f"{name} = {value:g}: {message}", *basis
         results.append((ok, f"{name} = {value:g}: {message}"))
     return all(ok for ok, _ in results), "; ".join(m for _, m in results)
+
+
+def check_out_of_range_parameter(c: Context):
+    """The first Real parameter with a declared min or max, set outside it."""
+    for v in c.fmu.md.modelVariables:
+        if v.causality == "parameter" and v.type == "Real" and v.variability != "constant" and \
+                (v.min is not None or v.max is not None):
+            value = float(v.min) - 1.0 - abs(float(v.min)) if v.min is not None else \
+                float(v.max) + 1.0 + abs(float(v.max))
+            return _out_of_range(c, {v.name: value})
+    return None, "no Real parameter with a declared min or max"
+
+
+def check_role_parameter_range(c: Context):
+    """The parameters the role's contract bounds, where the FMU declares them."""
+    if c.role is None:
+        return None, "no --role given (plant or controller)"
+    values = {n: v for n, v in OUT_OF_RANGE[c.role].items() if n in c.fmu.variables}
+    if not values:
+        return None, f"the FMU declares none of the {c.role}'s bounded parameters ({', '.join(OUT_OF_RANGE[c.role])})"
+    return _out_of_range(c, values)
 
 
 def check_sampling(c: Context):
@@ -433,6 +491,10 @@ def check_sampling(c: Context):
     if c.role != "controller":
         return None, "only for --role controller"
     fmu = c.fmu
+    if "T" not in fmu.variables or fmu.variables["T"].type != "Real":
+        return None, "the FMU has no Real parameter T: the sampling rule applies where T exists"
+    if not fmu.outputs:
+        return None, "the FMU has no output to watch"
     T = float(fmu.parameters.get("T", fmu.variables["T"].start))
     problems, notes = [], []
 
@@ -448,7 +510,9 @@ def check_sampling(c: Context):
     for what, action in (("a step of 1.5 T", lambda i: (i.initialise(), i.slave.doStep(0.0, 1.5 * T))),
                          ("a step from T/2 past T", lambda i: (i.initialise(), i.slave.doStep(0.0, T / 2),
                                                               i.slave.doStep(T / 2, T)))):
-        ok, message = _refusal(c, action)
+        ok, message, *basis = _refusal(c, action)
+        if basis:
+            return False, f"{what}: {message}", *basis
         (notes if ok else problems).append(f"{what}: {message}")
     if problems:
         return False, "; ".join(problems)
@@ -530,6 +594,7 @@ def check_state_serialize(c: Context):
 
 HOST_CHECKS = {
     "calling-sequence": check_calling_sequence,
+    "clean-run": check_clean_run,
     "reset": check_reset,
     "instances": check_instances,
     "instances-with-partner": check_instances_with_partner,
@@ -545,31 +610,48 @@ HOST_CHECKS = {
     "bad-input.step-before-init": check_step_before_initialisation,
     "bad-input.fixed-parameter-after-init": check_fixed_parameter_after_initialisation,
     "bad-input.out-of-range-parameter": check_out_of_range_parameter,
+    "role-parameter-range": check_role_parameter_range,
 }
 
 
-def worker(args) -> None:
+def _run_one(name, context: Context) -> dict:
+    """One check as a results record: its finding, or the FMU's failure (a call that returned
+    fmi2Error or worse, an FMU that cannot be loaded), or the checker's error."""
     from fmpy.fmi1 import FMICallException
 
+    basis = None
+    try:
+        with contextlib.redirect_stdout(context.log.buffer):
+            passed, message, *basis = HOST_CHECKS[name](context)
+            gc.collect()
+        status = "skip" if passed is None else ("pass" if passed else "fail")
+    except FMICallException as exc:
+        complaints = context.log.complaints()
+        status, message = "fail", f"{exc}" + (f": {complaints[-1]}" if complaints else "")
+    except FmuFailure as exc:
+        status, message = "fail", f"the FMU could not be loaded or instantiated: {exc}"
+    except Exception as exc:                # noqa: BLE001 - a fault of the checker, not a verdict
+        outcome = checker_error(name, exc)
+        status, message = outcome.status, outcome.message
+    record = {"check": name, "status": status, "message": message}
+    if basis:
+        record.update(basis=basis[0].kind, source=basis[0].source)
+    return record
+
+
+def worker(args) -> None:
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as workdir, open(args.results, "a") as out:
-        fmu = Fmu(args.fmu, workdir, dict(p.split("=", 1) for p in args.set), ROLE_PARAMETERS.get(args.role),
-                  args.step)
-        partner = Fmu(args.partner, workdir, {}) if args.partner else None
+        try:
+            fmu = Fmu(args.fmu, workdir, dict(p.split("=", 1) for p in args.set),
+                      ROLE_PARAMETERS.get(args.role), args.step)
+            partner = Fmu(args.partner, workdir, {}) if args.partner else None
+        except Exception as exc:            # noqa: BLE001 - reported for every check
+            out.write(json.dumps({"setup": f"{type(exc).__name__}: {exc}"}) + "\n")
+            return
         for name in args.checks:
             out.write(json.dumps({"start": name}) + "\n")
             out.flush()
-            log = Log()
-            try:
-                with contextlib.redirect_stdout(log.buffer):
-                    passed, message = HOST_CHECKS[name](Context(fmu, args.role, partner, log))
-                    gc.collect()
-            except FMICallException as exc:
-                complaints = log.complaints()
-                passed, message = False, f"{exc}" + (f": {complaints[-1]}" if complaints else "")
-            except Exception as exc:        # the check's own expectations about the FMU failed
-                passed, message = False, f"{type(exc).__name__}: {exc}"
-            status = "skip" if passed is None else ("pass" if passed else "fail")
-            out.write(json.dumps({"check": name, "status": status, "message": message}) + "\n")
+            out.write(json.dumps(_run_one(name, Context(fmu, args.role, partner, Log()))) + "\n")
             out.flush()
 
 
@@ -577,6 +659,11 @@ def worker(args) -> None:
 
 def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=None) -> list[Outcome]:
     """Run `checks` in worker processes, restarting after a crash; outcomes in `checks` order."""
+    from fmpy import read_model_description
+
+    if read_model_description(str(fmu)).coSimulation is None:
+        return [Outcome(c, "skip", "no CoSimulation interface: the host checks run Co-Simulation")
+                for c in checks]
     done: dict[str, Outcome] = {}
     remaining = list(checks)
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as tmp:
@@ -594,17 +681,26 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
                 failure = f"the host process did not finish within {WORKER_TIMEOUT:g} s" + \
                           _tail(exc.stderr.decode() if isinstance(exc.stderr, bytes) else exc.stderr)
             started = None
-            if results.exists():
-                for line in results.read_text().splitlines():
-                    record = json.loads(line)
-                    if "start" in record:
-                        started = record["start"]
-                    else:
-                        done[record["check"]] = Outcome(record["check"], record["status"], record["message"])
-                        started = None
+            for line in results.read_text().splitlines() if results.exists() else []:
+                record = json.loads(line)
+                if "setup" in record:
+                    return [*(done[c] for c in checks if c in done),
+                            *(Outcome(c, "error", f"checker error: the worker could not set up: {record['setup']}")
+                              for c in remaining)]
+                if "start" in record:
+                    started = record["start"]
+                else:
+                    done[record["check"]] = Outcome(**record)
+                    started = None
             if failure is None and started is None:
                 break
-            crashed = started or remaining[0]
+            pending = [c for c in remaining if c not in done]
+            if started is None and not pending:     # every check done, then the process died
+                last = remaining[-1]
+                done[last] = Outcome(last, "fail", f"{failure} (at exit, after this check, the last of its "
+                                                   f"process; it had found: {done[last].message})")
+                break
+            crashed = started or pending[0]
             done[crashed] = Outcome(crashed, "fail", failure or "the host process stopped in this check")
             remaining = [c for c in remaining if c not in done]
     return [done[c] for c in checks]
