@@ -396,18 +396,41 @@ def _contract_inputs(c: Context):
     return names
 
 
+IGNORED_STEPS = 3      # steps over which an accepted bad input must leave every output unchanged
+
+
 def _bad_input(value, pick):
+    """The input refused, or (an input the FMU does not use) without any effect on the outputs
+    over a few steps: what must not happen is a bad value turning silently into outputs."""
     def check(c: Context):
         names = _contract_inputs(c)
         if not names:
             return None, "the FMU has no Real input"
         name = pick(names)
+        rows = []
 
-        def action(instance):
+        def steps(instance, values):
             instance.initialise()
-            instance.set({name: value})
-            instance.slave.doStep(0.0, c.fmu.h)
-        return _refusal(c, action, [name])
+            instance.set(values)
+            for k in range(IGNORED_STEPS):
+                instance.slave.doStep(k * c.fmu.h, c.fmu.h)
+                rows.append(instance.outputs())
+        result = _refusal(c, lambda instance: steps(instance, {name: value}), [name])
+        if result[0] is False and result[1].startswith("accepted without complaint"):
+            with_bad, rows[:] = np.array(rows), []
+            instance = c.fmu.instance("unused")
+            steps(instance, {})
+            instance.free()
+            if np.isfinite(with_bad).all() and not difference(c.fmu, np.array(rows), with_bad):
+                return True, (f"{name} = {value} accepted, without any effect on the {len(c.fmu.outputs)} "
+                              f"outputs over {IGNORED_STEPS} steps (an input the FMU does not use)")
+            if np.isfinite(with_bad).all():
+                return False, (f"{name} = {value} accepted without complaint, and the outputs changed: "
+                               f"{difference(c.fmu, np.array(rows), with_bad)}")
+            row, col = map(int, np.argwhere(~np.isfinite(with_bad))[0])
+            return False, (f"{name} = {value} accepted without complaint: {c.fmu.outputs[col].name} = "
+                           f"{with_bad[row, col]} after step {row + 1}")
+        return result
     return check
 
 
