@@ -61,6 +61,7 @@ BASES = {
     "sampling": CONTRACT,
     "state-get-set": fmi("2.1.8", "Getting and Setting the Complete FMU State"),
     "state-serialize": fmi("2.1.8", "Getting and Setting the Complete FMU State (serialisation)"),
+    "me-states": fmi("2.2.8", "Derivatives: the states their derivative attributes name, in that order (§3.2.2)"),
     "bad-input.nan-input": recommended("a non-finite input is refused with a message naming it"),
     "bad-input.inf-input": recommended("a non-finite input is refused with a message naming it"),
     "bad-input.nan-parameter": recommended("a non-finite parameter is refused with a message naming it"),

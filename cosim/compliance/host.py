@@ -32,6 +32,7 @@ WORKER_TIMEOUT = 300.0          # s, for all the checks one worker runs
 # Parameters a role's runs set where the FMU declares them, so that the FMU state is tested
 # away from the defaults a fresh instance also has (sea water instead of fresh).
 ROLE_PARAMETERS = {"plant": {"fluid.density": "1025"}, "controller": {"model.fluid.density": "1025"}}
+MODEL_EXCHANGE_CHECKS = {"me-states"}
 # Parameters a role's contract bounds (interface.md: "values outside their physical range").
 OUT_OF_RANGE = {"plant": {"fluid.density": -1.0}, "controller": {"T": -0.01}}
 
@@ -94,11 +95,11 @@ class Fmu:
         self.inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
         self.in_vrs = [v.valueReference for v in self.inputs]
         self.in_start = np.array([float(v.start or 0.0) for v in self.inputs])
-        cs = self.md.coSimulation
+        cs = self.md.coSimulation or self.md.modelExchange    # the flags read below are in both
         self.h = float(self.md.defaultExperiment.stepSize) if self.md.defaultExperiment and \
             self.md.defaultExperiment.stepSize else 1e-3
         self.h = self.h if step is None else float(step)
-        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self.variable_step = bool(getattr(cs, "canHandleVariableCommunicationStepSize", False))
         self.get_set_state = bool(cs.canGetAndSetFMUstate)
         self.serialize_state = bool(cs.canSerializeFMUstate)
         self.only_once = bool(cs.canBeInstantiatedOnlyOncePerProcess)
@@ -615,6 +616,70 @@ def check_state_serialize(c: Context):
                   f"stepped one of other parameters continues the run bit for bit")
 
 
+def check_model_exchange_states(c: Context):
+    """FMI 2.0 §2.2.8: the variables the `derivative` attributes of Derivatives name are the
+    continuous-time states, in that order (§3.2.2: fmi2GetContinuousStates, fmi2GetDerivatives).
+    A state mapping that names the wrong variables passes every static check where those are
+    continuous Reals too; it shows here, in Continuous-Time Mode, before and after
+    fmi2SetContinuousStates of states moved away from their start values."""
+    from ctypes import POINTER, c_double
+
+    from fmpy.fmi2 import FMU2Model
+
+    fmu = c.fmu
+    if fmu.md.modelExchange is None:
+        return None, "no ModelExchange interface"
+    derivatives = [u.variable for u in fmu.md.derivatives]
+    if not derivatives:
+        return None, "no continuous-time states (no Derivatives)"
+    states = [d.derivative for d in derivatives]
+    if any(s is None or s.type != "Real" or s.variability != "continuous" or s.causality not in ("local", "output")
+           for s in states) or len({id(s) for s in states}) < len(states):
+        return None, "Derivatives does not name distinct continuous-time states (see model-structure)"
+    nx = len(states)
+    model = FMU2Model(guid=fmu.md.guid, unzipDirectory=fmu.dir, modelIdentifier=fmu.md.modelExchange.modelIdentifier,
+                      instanceName="me")
+    try:
+        model.instantiate(loggingOn=True)
+    except Exception as exc:                    # FMPy raises a plain Exception
+        raise FmuFailure(f"{exc}") from exc
+
+    def vector(function):
+        values = np.zeros(nx)
+        function(values.ctypes.data_as(POINTER(c_double)), nx)
+        return values
+
+    def compare(when):
+        problems = []
+        for what, api, variables in (("fmi2GetContinuousStates", model.getContinuousStates, states),
+                                     ("fmi2GetDerivatives", model.getDerivatives, derivatives)):
+            through_api = vector(api)
+            through_names = np.array(model.getReal([v.valueReference for v in variables]))
+            for i in np.flatnonzero(np.abs(through_api - through_names) > 1e-12 * (1 + np.abs(through_names))):
+                problems.append(f"{when}: {what}[{i}] = {float(through_api[i])!r}, but {variables[i].name} = "
+                                f"{float(through_names[i])!r}")
+        return problems
+
+    model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    model.exitInitializationMode()
+    for _ in range(100):                        # event iteration at the start (Event Mode)
+        if not model.newDiscreteStates()[0]:
+            break
+    model.enterContinuousTimeMode()
+    problems = compare("after initialisation")
+    moved = vector(model.getContinuousStates) + 0.01 * (1.0 + np.arange(nx))
+    model.setContinuousStates(moved.ctypes.data_as(POINTER(c_double)), nx)
+    problems += compare("after fmi2SetContinuousStates")
+    model.terminate()
+    model.freeInstance()
+    if problems:
+        return False, "; ".join(problems[:4]) + (f"; … ({len(problems)} in all)" if len(problems) > 4 else "")
+    return True, (f"nx = {nx}: fmi2GetContinuousStates and fmi2GetDerivatives equal "
+                  f"{', '.join(s.name for s in states)} and {', '.join(d.name for d in derivatives)}, "
+                  f"before and after fmi2SetContinuousStates")
+
+
 HOST_CHECKS = {
     "calling-sequence": check_calling_sequence,
     "clean-run": check_clean_run,
@@ -625,6 +690,7 @@ HOST_CHECKS = {
     "sampling": check_sampling,
     "state-get-set": check_state_get_set,
     "state-serialize": check_state_serialize,
+    "me-states": check_model_exchange_states,
     "bad-input.nan-input": _bad_input(math.nan, lambda names: names[0]),
     "bad-input.inf-input": _bad_input(math.inf, lambda names: names[-1]),
     "bad-input.nan-parameter": _bad_parameter(math.nan, lambda names: names[0]),
@@ -684,11 +750,16 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
     """Run `checks` in worker processes, restarting after a crash; outcomes in `checks` order."""
     from fmpy import read_model_description
 
-    if read_model_description(str(fmu)).coSimulation is None:
-        return [Outcome(c, "skip", "no CoSimulation interface: the host checks run Co-Simulation")
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as exc:                # noqa: BLE001 - FMPy's reader refuses the description
+        return [Outcome(c, "skip", f"FMPy cannot read the modelDescription ({exc}); see the static checks")
                 for c in checks]
     done: dict[str, Outcome] = {}
-    remaining = list(checks)
+    if md.coSimulation is None:
+        done = {c: Outcome(c, "skip", "no CoSimulation interface: this check runs Co-Simulation")
+                for c in checks if c not in MODEL_EXCHANGE_CHECKS}
+    remaining = [c for c in checks if c not in done]
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as tmp:
         while remaining:
             results = Path(tmp) / f"results{len(done)}.jsonl"

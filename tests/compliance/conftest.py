@@ -81,7 +81,7 @@ _OSCILLATOR_VARIABLES = '''
     <ScalarVariable name="x" valueReference="0" causality="output" variability="continuous" initial="exact"
                     description="position"><Real start="1"/></ScalarVariable>
     <ScalarVariable name="der(x)" valueReference="1" causality="local" variability="continuous"
-                    initial="calculated"><Real derivative="1"/></ScalarVariable>
+                    initial="calculated"><Real derivative="{der_x_of}"/></ScalarVariable>
     <ScalarVariable name="v" valueReference="2" causality="output" variability="continuous" initial="exact"
                     description="velocity"><Real start="0"/></ScalarVariable>
     <ScalarVariable name="der(v)" valueReference="3" causality="local" variability="continuous"
@@ -124,14 +124,19 @@ _COUNTER_STRUCTURE = '''
       <Unknown index="1" dependencies="2"/>
     </InitialUnknowns>'''
 
-C_DEFECTS = {"missing-output", "wrong-derivative", "negative-step"}
+# missing-output: energy left out of <Outputs>; wrong-derivative: der(v) names the input u (the
+# index next to the state's); swapped-derivatives: der(x) names v and der(v) names x, which
+# only running Model Exchange shows; negative-step: fmi2DoStep returns fmi2OK for h <= 0.
+C_DEFECTS = {"missing-output", "wrong-derivative", "swapped-derivatives", "negative-step"}
 
 
 def _c_model_description(model, defect):
     if model == "oscillator":
         interfaces = ('<ModelExchange modelIdentifier="Oscillator"/>\n  <CoSimulation modelIdentifier="Oscillator" '
                       'canHandleVariableCommunicationStepSize="true"/>')
-        variables = _OSCILLATOR_VARIABLES.format(der_v_of=5 if defect == "wrong-derivative" else 3)
+        swapped = defect == "swapped-derivatives"
+        variables = _OSCILLATOR_VARIABLES.format(der_x_of=3 if swapped else 1,
+                                                 der_v_of={"wrong-derivative": 5, "swapped-derivatives": 1}.get(defect, 3))
         structure = _OSCILLATOR_STRUCTURE.format(
             energy_output="" if defect == "missing-output" else '\n      <Unknown index="8" dependencies="1 3"/>')
     else:
