@@ -126,8 +126,10 @@ _COUNTER_STRUCTURE = '''
 
 # missing-output: energy left out of <Outputs>; wrong-derivative: der(v) names the input u (the
 # index next to the state's); swapped-derivatives: der(x) names v and der(v) names x, which
-# only running Model Exchange shows; negative-step: fmi2DoStep returns fmi2OK for h <= 0.
-C_DEFECTS = {"missing-output", "wrong-derivative", "swapped-derivatives", "negative-step"}
+# only running Model Exchange shows; negative-step: fmi2DoStep returns fmi2OK for h <= 0;
+# silent-refusal: fmi2Error returned without a message to the logger.
+C_DEFECTS = {"missing-output", "wrong-derivative", "swapped-derivatives", "negative-step", "silent-refusal"}
+_C_FLAGS = {"negative-step": ["-DACCEPT_NEGATIVE_STEP"], "silent-refusal": ["-DSILENT"]}
 
 
 def _c_model_description(model, defect):
@@ -169,7 +171,7 @@ def build_c_fmu(out: Path, model: str, defect: str | None = None) -> Path:
     name = f"{model}-{defect}" if defect else model
     library = out / name / f"{identifier}.so"
     library.parent.mkdir(parents=True)
-    flags = [f"-DMODEL_{model.upper()}"] + (["-DACCEPT_NEGATIVE_STEP"] if defect == "negative-step" else [])
+    flags = [f"-DMODEL_{model.upper()}", *_C_FLAGS.get(defect, [])]
     subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Werror",
                     "-I", str(Path(fmpy.__file__).parent / "c-code"), *flags, "-o", str(library),
                     str(C_SOURCE), "-lm"], check=True, capture_output=True, text=True)

@@ -7,6 +7,7 @@
  *                       whole seconds elapsed
  *
  *   -DACCEPT_NEGATIVE_STEP  the defect of returning fmi2OK from fmi2DoStep for a step <= 0
+ *   -DSILENT                the defect of returning fmi2Error without calling the logger
  *
  * Each does what FMI 2.0 requires of it and no more: no units, parameters that accept any
  * value, no FMU state. The modelDescription.xml comes from tests/compliance/conftest.py.
@@ -47,6 +48,9 @@ typedef struct {
 static void report(Instance *inst, fmi2Status status, const char *format, ...) {
     char message[512];
     va_list args;
+#if defined(SILENT)
+    return;
+#endif
     if (!inst->logging || !inst->callbacks.logger) return;
     va_start(args, format);
     vsnprintf(message, sizeof message, format, args);
