@@ -346,9 +346,10 @@ def check_variable_step(c: Context):
                   f"(largest deviation {worst:.1e} of the output's scale)")
 
 
-def _refusal(c: Context, action, names=()):
+def _refusal(c: Context, action, names=(), what=""):
     """Run `action(instance)` on a fresh instance; it must fail with a log message (naming
     `names` if given) and leave a host that frees the instance and still runs another one.
+    `what` (e.g. "g = nan") says what was accepted, if it was.
     Whether the FMU must refuse is the check's basis; that a refusal comes with a message and
     leaves other instances working is FMI 2.0 §2.1.3 for every fmi2Error or fmi2Discard."""
     from fmpy.fmi1 import FMICallException
@@ -372,7 +373,8 @@ def _refusal(c: Context, action, names=()):
                            f"a fresh one failed: {exc}"), STATUS_RULE
         raise
     if status is None:
-        return False, "accepted without complaint" + (f" (it logged: {complaints[0]})" if complaints else "")
+        return False, (f"{what} " if what else "") + "accepted without complaint" + \
+            (f" (it logged: {complaints[0]})" if complaints else "")
     accepted = status in (2, 3) or (status == 4 and fmu.pythonfmu)
     if not accepted:
         return False, f"{function} returned {_status_name(status)}; fmi2Error or fmi2Discard expected"
@@ -417,7 +419,7 @@ def _bad_input(value, pick):
                 instance.slave.doStep(k * c.fmu.h, c.fmu.h)
                 rows.append(instance.outputs())
         result = _refusal(c, lambda instance: steps(instance, {name: value}), [name])
-        if result[0] is False and result[1].startswith("accepted without complaint"):
+        if result[0] is False and "accepted without complaint" in result[1]:
             with_bad, rows[:] = np.array(rows), []
             instance = c.fmu.instance("unused")
             steps(instance, {})
@@ -446,7 +448,7 @@ def _bad_parameter(value, pick):
         if not names:
             return None, "the FMU has no fixed Real parameter"
         name = pick(names)
-        return _refusal(c, _initialise_with(c, name, value), [name])
+        return _refusal(c, _initialise_with(c, name, value), [name], f"{name} = {value}")
     return check
 
 
@@ -459,14 +461,15 @@ def _initialise_with(c: Context, name, value):
 
 
 def check_negative_step(c: Context):
-    return _refusal(c, lambda i: (i.initialise(), i.slave.doStep(0.0, -c.fmu.h)))
+    return _refusal(c, lambda i: (i.initialise(), i.slave.doStep(0.0, -c.fmu.h)),
+                    what=f"fmi2DoStep(0, {-c.fmu.h:g}) after initialisation:")
 
 
 def check_step_before_initialisation(c: Context):
     def action(instance):
         instance.slave.setupExperiment(startTime=0.0)
         instance.slave.doStep(0.0, c.fmu.h)
-    return _refusal(c, action)
+    return _refusal(c, action, what="fmi2DoStep before fmi2EnterInitializationMode:")
 
 
 def check_fixed_parameter_after_initialisation(c: Context):
@@ -475,7 +478,8 @@ def check_fixed_parameter_after_initialisation(c: Context):
         return None, "the FMU has no fixed Real parameter"
     name = names[0]
     start = float(c.fmu.variables[name].start or 0.0)
-    return _refusal(c, lambda i: (i.initialise(), i.set({name: start * 1.5 + 1.0})), [name])
+    return _refusal(c, lambda i: (i.initialise(), i.set({name: start * 1.5 + 1.0})), [name],
+                    f"{name} = {start * 1.5 + 1.0:g} after initialisation")
 
 
 def _out_of_range(c: Context, values):

@@ -341,8 +341,8 @@ def dependencies(fmu: Path, role) -> Outcome:
                 problems.append(f"{part} {variables.name(i)}: depends on {', '.join(strangers)}, not {what}")
             structured = sorted({k for k in (unknown.get("dependenciesKind") or "").split() if k != "dependent"})
             if structured and variables.type(i) != "Real":
-                problems.append(f"{part} {variables.name(i)}: dependenciesKind {', '.join(structured)} "
-                                f"on a {variables.type(i)} unknown (defined for Real unknowns only)")
+                problems.append(f"{part} {variables.name(i)}: dependenciesKind {', '.join(structured)} on an "
+                                f"unknown of type {variables.type(i)} (defined for Real unknowns only)")
     count = sum(len(_unknowns(structure, p)) for p in ("Outputs", "Derivatives", "InitialUnknowns"))
     return _outcome("dependencies", problems, f"the dependencies of {count} unknowns name Knowns only")
 

@@ -95,7 +95,7 @@ DEFECTS = {
     "wrong-derivative": ("oscillator", {"model-structure": "der(v): derivative = 5 names u (input"},
                          {"dependencies": "warn", "me-states": "skip"}),
     "swapped-derivatives": ("oscillator", {"me-states": "fmi2GetContinuousStates[0] = 1.0, but v = 0.0"}, {}),
-    "negative-step": ("oscillator", {"bad-input.negative-step": "accepted without complaint"}, {}),
+    "negative-step": ("oscillator", {"bad-input.negative-step": "fmi2DoStep(0, -0.25) after initialisation: accepted without complaint"}, {}),
     "silent-refusal": ("oscillator", {"bad-input.negative-step": "fmi2DoStep returned fmi2Error without calling the logger",
                                       "bad-input.step-before-init": "fmi2DoStep returned fmi2Error without calling the logger"},
                        {}),
