@@ -140,94 +140,70 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    ((Instance *)c)->phase = INITIALISING;
-    return fmi2OK;
-}
-
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+static fmi2Status enter(fmi2Component c, enum Phase phase) {
     Instance *inst = c;
-    inst->phase = STEPPING;
+    if (phase == INSTANTIATED) start_values(inst);       /* fmi2Reset: as fmi2Instantiate left it */
+    inst->phase = phase;
     evaluate(inst);
     return fmi2OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
-    ((Instance *)c)->phase = TERMINATED;
-    return fmi2OK;
-}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return enter(c, INITIALISING); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return enter(c, STEPPING); }
+fmi2Status fmi2Terminate(fmi2Component c) { return enter(c, TERMINATED); }
+fmi2Status fmi2Reset(fmi2Component c) { return enter(c, INSTANTIATED); }
 
-fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *inst = c;
-    inst->phase = INSTANTIATED;
-    start_values(inst);
-    evaluate(inst);
-    return fmi2OK;
-}
+/* fmi2Get<Type> and fmi2Set<Type> over one array of values, refusing unknown references */
+#define ACCESSORS(Type, ctype, array, limit)                                                  \
+    static fmi2Status check_##array(Instance *inst, const fmi2ValueReference vr[], size_t n) { \
+        for (size_t i = 0; i < n; i++)                                                        \
+            if (vr[i] >= (limit)) {                                                           \
+                report(inst, fmi2Error, "no " #Type " variable has value reference %u", vr[i]); \
+                return fmi2Error;                                                             \
+            }                                                                                 \
+        return fmi2OK;                                                                        \
+    }                                                                                         \
+    fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype value[]) { \
+        Instance *inst = c;                                                                   \
+        if (check_##array(inst, vr, n) != fmi2OK) return fmi2Error;                           \
+        evaluate(inst);                                                                       \
+        for (size_t i = 0; i < n; i++) value[i] = inst->array[vr[i]];                         \
+        return fmi2OK;                                                                        \
+    }                                                                                         \
+    fmi2Status fmi2Set##Type(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype value[]) { \
+        Instance *inst = c;                                                                   \
+        if (check_##array(inst, vr, n) != fmi2OK) return fmi2Error;                           \
+        for (size_t i = 0; i < n; i++) inst->array[vr[i]] = value[i];                         \
+        return fmi2OK;                                                                        \
+    }
 
-#define CHECK_REFERENCES(limit, type)                                                     \
-    for (i = 0; i < n; i++)                                                             \
-        if (vr[i] >= (limit)) {                                                         \
-            report(inst, fmi2Error, "no " type " variable has value reference %u", vr[i]); \
-            return fmi2Error;                                                           \
-        }
+ACCESSORS(Real, fmi2Real, real, N_REAL)
+ACCESSORS(Integer, fmi2Integer, integer, N_INTEGER)
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
-    Instance *inst = c;
-    size_t i;
-    CHECK_REFERENCES(N_REAL, "Real")
-    evaluate(inst);
-    for (i = 0; i < n; i++) value[i] = inst->real[vr[i]];
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
-    Instance *inst = c;
-    size_t i;
-    CHECK_REFERENCES(N_REAL, "Real")
-    for (i = 0; i < n; i++) inst->real[vr[i]] = value[i];
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
-    Instance *inst = c;
-    size_t i;
-    CHECK_REFERENCES(N_INTEGER, "Integer")
-    evaluate(inst);
-    for (i = 0; i < n; i++) value[i] = inst->integer[vr[i]];
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[]) {
-    Instance *inst = c;
-    size_t i;
-    CHECK_REFERENCES(N_INTEGER, "Integer")
-    for (i = 0; i < n; i++) inst->integer[vr[i]] = value[i];
-    return fmi2OK;
+static fmi2Status none_of(fmi2Component c, size_t n, const char *type) {
+    if (n == 0) return fmi2OK;
+    report(c, fmi2Error, "the model has no %s variable", type);
+    return fmi2Error;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[]) {
-    Instance *inst = c;
     (void)vr; (void)value;
-    if (n == 0) return fmi2OK;
-    report(inst, fmi2Error, "the model has no Boolean variable");
-    return fmi2Error;
+    return none_of(c, n, "Boolean");
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean value[]) {
-    return fmi2GetBoolean(c, vr, n, (fmi2Boolean *)value);
+    (void)vr; (void)value;
+    return none_of(c, n, "Boolean");
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) {
-    Instance *inst = c;
     (void)vr; (void)value;
-    if (n == 0) return fmi2OK;
-    report(inst, fmi2Error, "the model has no String variable");
-    return fmi2Error;
+    return none_of(c, n, "String");
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) {
-    return fmi2GetString(c, vr, n, (fmi2String *)value);
+    (void)vr; (void)value;
+    return none_of(c, n, "String");
 }
 
 static fmi2Status unsupported(fmi2Component c, const char *function) {
@@ -359,8 +335,10 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     return fmi2OK;
 }
 
-#if N_STATES > 0
+#if defined(MODEL_OSCILLATOR)
 static const int STATE[N_STATES] = {X, V}, DERIVATIVE[N_STATES] = {DER_X, DER_V};
+#else
+static const int STATE[1] = {0}, DERIVATIVE[1] = {0};    /* nx must be 0: never read */
 #endif
 
 static fmi2Status check_states(Instance *inst, size_t nx) {
@@ -371,38 +349,28 @@ static fmi2Status check_states(Instance *inst, size_t nx) {
     return fmi2OK;
 }
 
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    Instance *inst = c;
-    if (check_states(inst, nx) != fmi2OK) return fmi2Error;
-#if N_STATES > 0
-    for (size_t i = 0; i < nx; i++) inst->real[STATE[i]] = x[i];
-#else
-    (void)x;
-#endif
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    Instance *inst = c;
-    if (check_states(inst, nx) != fmi2OK) return fmi2Error;
-#if N_STATES > 0
-    for (size_t i = 0; i < nx; i++) x[i] = inst->real[STATE[i]];
-#else
-    (void)x;
-#endif
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
+/* x[i] to (into_model) or from the variable indices[i] */
+static fmi2Status transfer(fmi2Component c, const int indices[], fmi2Real x[], size_t nx, int into_model) {
     Instance *inst = c;
     if (check_states(inst, nx) != fmi2OK) return fmi2Error;
     evaluate(inst);
-#if N_STATES > 0
-    for (size_t i = 0; i < nx; i++) dx[i] = inst->real[DERIVATIVE[i]];
-#else
-    (void)dx;
-#endif
+    for (size_t i = 0; i < nx; i++) {
+        if (into_model) inst->real[indices[i]] = x[i];
+        else x[i] = inst->real[indices[i]];
+    }
     return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    return transfer(c, STATE, (fmi2Real *)x, nx, 1);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    return transfer(c, STATE, x, nx, 0);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
+    return transfer(c, DERIVATIVE, dx, nx, 0);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real nominals[], size_t nx) {
