@@ -116,6 +116,13 @@ def checker_error(check: str, exc: BaseException) -> Outcome:
     return Outcome(check, "error", f"checker error: {type(exc).__name__}: {exc}")
 
 
+def unreadable(exc: Exception) -> str:
+    """Why FMPy refuses to read a modelDescription, on one line."""
+    problems = getattr(exc, "problems", None) or [str(exc)]
+    return "FMPy cannot read the modelDescription (" + "; ".join(" ".join(p.split()) for p in problems) + \
+        "): the static checks say why"
+
+
 def run_checks(fmu, role=None, partner=None, parameters=None, step=None, only=None) -> list[Outcome]:
     """Every check of `fmu` (a path), in the order of docs/compliance.md.
 
@@ -135,11 +142,15 @@ def run_checks(fmu, role=None, partner=None, parameters=None, step=None, only=No
     fmu = Path(fmu)
     static.open_fmu(fmu)
     wanted = (lambda name: True) if only is None else (lambda name: name in only)
+    from fmpy.model_description import ValidationError
+
     outcomes = []
     for name, check in static.STATIC_CHECKS.items():
         if wanted(name):
             try:
                 outcomes.append(judged(check(fmu, role)))
+            except ValidationError as exc:      # a check that reads through FMPy cannot apply
+                outcomes.append(judged(Outcome(name, "skip", unreadable(exc))))
             except Exception as exc:            # noqa: BLE001 - the checker's own failure
                 outcomes.append(judged(checker_error(name, exc)))
     host = [name for name in HOST_CHECKS if wanted(name)]

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..master import lost_exception_report
-from . import STATUS_RULE, Outcome, checker_error
+from . import STATUS_RULE, Outcome, checker_error, unreadable
 
 STEPS = 24                      # communication steps of a reference run
 WORKER_TIMEOUT = 300.0          # s, for all the checks one worker runs
@@ -757,8 +757,7 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
     try:
         md = read_model_description(str(fmu))
     except Exception as exc:                # noqa: BLE001 - FMPy's reader refuses the description
-        return [Outcome(c, "skip", f"FMPy cannot read the modelDescription ({exc}); see the static checks")
-                for c in checks]
+        return [Outcome(c, "skip", unreadable(exc)) for c in checks]
     done: dict[str, Outcome] = {}
     if md.coSimulation is None:
         done = {c: Outcome(c, "skip", "no CoSimulation interface: this check runs Co-Simulation")

@@ -97,13 +97,28 @@ def zip_layout(fmu: Path, role) -> Outcome:
                                      f"resource files")
 
 
-def schema(fmu: Path, role) -> Outcome:
-    """The modelDescription against the FMI 2.0 XML schema (the one FMPy ships)."""
-    root = _xml(fmu)
+def _schema_problems(root) -> list[str]:
     xsd = etree.XMLSchema(etree.parse(str(_SCHEMA)))
     xsd.validate(root)
-    return _outcome("schema", [f"line {e.line}: {e.message}" for e in xsd.error_log],
-                    "valid against fmi2ModelDescription.xsd")
+    return [f"line {e.line}: {e.message}" for e in xsd.error_log]
+
+
+def schema(fmu: Path, role) -> Outcome:
+    """The modelDescription against the FMI 2.0 XML schema (the one FMPy ships)."""
+    return _outcome("schema", _schema_problems(_xml(fmu)), "valid against fmi2ModelDescription.xsd")
+
+
+def _schema_valid(check):
+    """The checks of ModelStructure read indices as the schema types them: on a description
+    the schema rejects they cannot apply (schema says why)."""
+    def guarded(fmu: Path, role) -> Outcome:
+        problems = _schema_problems(_xml(fmu))
+        if problems:
+            return Outcome(check.__name__.replace("_", "-"), "skip",
+                           f"the modelDescription is not valid against the schema ({problems[0]})")
+        return check(fmu, role)
+    guarded.__doc__ = check.__doc__
+    return guarded
 
 
 def _reals(root):
@@ -239,6 +254,7 @@ def _list_problems(part, listed, expected, variables, ordered):
     return problems
 
 
+@_schema_valid
 def model_structure(fmu: Path, role) -> Outcome:
     """FMI 2.0 §2.2.8, for the interface types the FMU has: Outputs lists every output and
     nothing else; every Derivatives entry is a continuous Real whose `derivative` names a
@@ -312,6 +328,7 @@ def model_structure(fmu: Path, role) -> Outcome:
                     f"{len(initial)} InitialUnknowns, as FMI 2.0 requires")
 
 
+@_schema_valid
 def dependencies(fmu: Path, role) -> Outcome:
     """The standard defines what `dependencies` may name (FMI 2.0 §2.2.8): at communication
     points (Outputs, Derivatives) inputs, continuous-time states and the independent variable;

@@ -230,4 +230,20 @@ def test_a_description_fmpy_cannot_read_skips_the_host_checks(c_fmus, tmp_path):
     assert outcomes["model-structure"].status == "fail"
     assert "der(v): derivative = 42 is no variable (there are 8)" in outcomes["model-structure"].message
     assert outcomes["calling-sequence"].status == "skip" and "FMPy cannot read" in outcomes["calling-sequence"].message
+    assert "index 42 which does not exist" in outcomes["calling-sequence"].message
+
+
+def test_a_description_the_schema_rejects_skips_the_structure_checks(c_fmus, tmp_path):
+    damaged = tmp_path / "damaged.fmu"
+    with zipfile.ZipFile(c_fmus["oscillator"]) as src, zipfile.ZipFile(damaged, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'<Unknown index="8" dependencies="1 3"/>', b'<Unknown index="x8"/>')
+            dst.writestr(item, data)
+    outcomes = by_name(run_checks(damaged, role="plant", only={"schema", "model-structure", "dependencies",
+                                                               "interface"}))
+    assert outcomes["schema"].status == "fail" and "'x8' is not a valid value" in outcomes["schema"].message
+    for name in ("model-structure", "dependencies", "interface"):
+        assert outcomes[name].status == "skip", outcomes[name].line()
 
