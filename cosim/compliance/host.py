@@ -515,7 +515,9 @@ def check_role_parameter_range(c: Context):
 
 def check_sampling(c: Context):
     """interface.md for a controller sampling at t = k·T: a step longer than T and a step that
-    passes a sample instant are refused with a message; between samples the output holds."""
+    passes a sample instant are refused with a message; between samples the contract's outputs
+    (the actuator signals) hold. Diagnostics may move between samples (e.g. a reference given
+    at every communication point), so they are left out where the contract's outputs exist."""
     if c.role != "controller":
         return None, "only for --role controller"
     fmu = c.fmu
@@ -526,10 +528,17 @@ def check_sampling(c: Context):
     T = float(fmu.parameters.get("T", fmu.variables["T"].start))
     problems, notes = [], []
 
+    from cosim.interface import joint_counts, required_variables
+
+    signals = {n for n, causality, _ in required_variables("controller", *joint_counts(list(fmu.variables)))
+               if causality == "output"}
+    watched = np.array([v.name in signals for v in fmu.outputs]) if any(v.name in signals for v in fmu.outputs) \
+        else np.ones(len(fmu.outputs), dtype=bool)
     instance = fmu.instance("hold").initialise()
-    held = instance.step(0, 0.0, T / 2)
-    between = instance.step(1, T / 2, T / 2)        # new inputs, no sample instant inside
-    sampled = instance.step(2, T, T / 2)
+    held, between, sampled = (np.where(watched, row, 0.0) for row in (
+        instance.step(0, 0.0, T / 2),
+        instance.step(1, T / 2, T / 2),             # new inputs, no sample instant inside
+        instance.step(2, T, T / 2)))
     instance.free()
     if difference(fmu, held[None], between[None]):
         problems.append(f"the output changed between samples: {difference(fmu, held[None], between[None])}")
@@ -544,7 +553,7 @@ def check_sampling(c: Context):
         (notes if ok else problems).append(f"{what}: {message}")
     if problems:
         return False, "; ".join(problems)
-    return True, f"T = {T:g} s: output held between samples; " + "; ".join(notes)
+    return True, (f"T = {T:g} s: {int(watched.sum())} outputs held between samples; " + "; ".join(notes))
 
 
 def _state_run(fmu: Fmu):
