@@ -786,8 +786,8 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
             except subprocess.TimeoutExpired as exc:
                 failure = f"the host process did not finish within {WORKER_TIMEOUT:g} s" + \
                           _tail(exc.stderr.decode() if isinstance(exc.stderr, bytes) else exc.stderr)
-            started = None
-            for line in results.read_text().splitlines() if results.exists() else []:
+            started, lines = None, results.read_text().splitlines() if results.exists() else []
+            for line in lines:
                 record = json.loads(line)
                 if "setup" in record:
                     return [*(done[c] for c in checks if c in done),
@@ -805,6 +805,11 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
                 last = remaining[-1]
                 done[last] = Outcome(last, "fail", f"{failure} (at exit, after this check, the last of its "
                                                    f"process; it had found: {done[last].message})")
+                break
+            if not lines:                           # before any check: the worker itself, not the FMU
+                done.update({c: Outcome(c, "error", f"checker error: the worker process failed before its first check: "
+                                             f"{failure.replace(' during this check', '')}")
+                             for c in pending})
                 break
             crashed = started or pending[0]
             done[crashed] = Outcome(crashed, "fail", failure or "the host process stopped in this check")

@@ -13,7 +13,7 @@ import pytest
 
 from cosim import check as cli
 from cosim.compliance import BASES, Outcome, run_checks, static
-from cosim.compliance.host import HOST_CHECKS, Context, Log, _run_one
+from cosim.compliance.host import HOST_CHECKS, Context, Log, _run_one, run_host_checks
 from cosim.compliance.static import STATIC_CHECKS
 
 from .conftest import ROOT
@@ -205,6 +205,14 @@ def test_an_exception_in_a_host_check_is_a_checker_error(monkeypatch):
     monkeypatch.setitem(HOST_CHECKS, "reset", broken)
     record = _run_one("reset", Context(None, None, None, Log()))
     assert record == {"check": "reset", "status": "error", "message": "checker error: KeyError: 'missing'"}
+
+
+def test_a_worker_that_cannot_start_is_a_checker_error(c_fmus, monkeypatch):
+    monkeypatch.setattr(sys, "executable", "/bin/false")
+    outcomes = run_host_checks(c_fmus["counter"], ["reset", "instances"])
+    assert [o.status for o in outcomes] == ["error", "error"]
+    assert outcomes[0].message == ("checker error: the worker process failed before its first check: "
+                                   "the host process exited with code 1")
 
 
 def test_exit_code_puts_checker_errors_before_failures_and_warnings():
