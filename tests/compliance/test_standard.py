@@ -224,16 +224,20 @@ def test_exit_code_puts_checker_errors_before_failures_and_warnings():
     assert cli.exit_code(outcomes("fail", "error")) == 2
 
 
+def edited(fmu, tmp_path, old: bytes, new: bytes):
+    """A copy of `fmu` whose modelDescription.xml has `old` replaced by `new`."""
+    damaged = tmp_path / "damaged.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(damaged, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            dst.writestr(item, data.replace(old, new) if item.filename == "modelDescription.xml" else data)
+    return damaged
+
+
 def test_a_description_fmpy_cannot_read_skips_the_host_checks(c_fmus, tmp_path):
     """A derivative index past the last variable: FMPy refuses to read the description, so the
     FMU cannot run; the static checks say why."""
-    damaged = tmp_path / "damaged.fmu"
-    with zipfile.ZipFile(c_fmus["oscillator"]) as src, zipfile.ZipFile(damaged, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'derivative="3"', b'derivative="42"')
-            dst.writestr(item, data)
+    damaged = edited(c_fmus["oscillator"], tmp_path, b'derivative="3"', b'derivative="42"')
     outcomes = by_name(run_checks(damaged, only={"model-structure", "calling-sequence", "me-states"}))
     assert outcomes["model-structure"].status == "fail"
     assert "der(v): derivative = 42 is no variable (there are 8)" in outcomes["model-structure"].message
@@ -242,13 +246,8 @@ def test_a_description_fmpy_cannot_read_skips_the_host_checks(c_fmus, tmp_path):
 
 
 def test_a_description_the_schema_rejects_skips_the_structure_checks(c_fmus, tmp_path):
-    damaged = tmp_path / "damaged.fmu"
-    with zipfile.ZipFile(c_fmus["oscillator"]) as src, zipfile.ZipFile(damaged, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'<Unknown index="8" dependencies="1 3"/>', b'<Unknown index="x8"/>')
-            dst.writestr(item, data)
+    damaged = edited(c_fmus["oscillator"], tmp_path, b'<Unknown index="8" dependencies="1 3"/>',
+                     b'<Unknown index="x8"/>')
     outcomes = by_name(run_checks(damaged, role="plant", only={"schema", "model-structure", "dependencies",
                                                                "interface"}))
     assert outcomes["schema"].status == "fail" and "'x8' is not a valid value" in outcomes["schema"].message
