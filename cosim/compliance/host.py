@@ -25,13 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from ..master import lost_exception_report
-from . import Outcome
+from . import STATUS_RULE, Outcome, checker_error, unreadable
 
 STEPS = 24                      # communication steps of a reference run
 WORKER_TIMEOUT = 300.0          # s, for all the checks one worker runs
 # Parameters a role's runs set where the FMU declares them, so that the FMU state is tested
 # away from the defaults a fresh instance also has (sea water instead of fresh).
 ROLE_PARAMETERS = {"plant": {"fluid.density": "1025"}, "controller": {"model.fluid.density": "1025"}}
+MODEL_EXCHANGE_CHECKS = {"me-states"}
 # Parameters a role's contract bounds (interface.md: "values outside their physical range").
 OUT_OF_RANGE = {"plant": {"fluid.density": -1.0}, "controller": {"T": -0.01}}
 
@@ -66,6 +67,15 @@ class Log:
                 and not lost_exception_report(text)]
 
 
+class FmuFailure(Exception):
+    """The FMU could not be loaded or instantiated: its failure, not the checker's."""
+
+
+# Output types a run reads back, and how: every value is kept as a float64 (exact for the
+# 32-bit Integers and Enumerations of FMI 2.0 and for Booleans).
+OUTPUT_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+
+
 class Fmu:
     """One FMU file, extracted once, as the worker instantiates it."""
 
@@ -78,18 +88,21 @@ class Fmu:
         self.md = read_model_description(str(path))
         self.dir = extract(str(path), unzipdir=tempfile.mkdtemp(dir=workdir))
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.outputs = [v for v in self.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        self.outputs = [v for kind in OUTPUT_TYPES for v in self.md.modelVariables
+                        if v.causality == "output" and v.type == kind]
+        self.out_vrs_by_type = {kind: [v.valueReference for v in self.outputs if v.type == kind]
+                                for kind in OUTPUT_TYPES}
         self.inputs = [v for v in self.md.modelVariables if v.causality == "input" and v.type == "Real"]
-        self.out_vrs = [v.valueReference for v in self.outputs]
         self.in_vrs = [v.valueReference for v in self.inputs]
         self.in_start = np.array([float(v.start or 0.0) for v in self.inputs])
-        cs = self.md.coSimulation
+        cs = self.md.coSimulation or self.md.modelExchange    # the flags read below are in both
         self.h = float(self.md.defaultExperiment.stepSize) if self.md.defaultExperiment and \
             self.md.defaultExperiment.stepSize else 1e-3
         self.h = self.h if step is None else float(step)
-        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self.variable_step = bool(getattr(cs, "canHandleVariableCommunicationStepSize", False))
         self.get_set_state = bool(cs.canGetAndSetFMUstate)
         self.serialize_state = bool(cs.canSerializeFMUstate)
+        self.only_once = bool(cs.canBeInstantiatedOnlyOncePerProcess)
         self.pythonfmu = (self.md.generationTool or "").startswith("PythonFMU")
         unknown = [n for n in parameters if n not in self.variables]
         if unknown:
@@ -118,10 +131,13 @@ class Fmu:
         from fmpy.fmi2 import FMU2Slave
 
         self.counter += 1
-        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                          modelIdentifier=self.md.coSimulation.modelIdentifier,
-                          instanceName=f"{label}{self.counter}")
-        slave.instantiate(loggingOn=True)
+        try:
+            slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                              modelIdentifier=self.md.coSimulation.modelIdentifier,
+                              instanceName=f"{label}{self.counter}")
+            slave.instantiate(loggingOn=True)
+        except Exception as exc:                # FMPy raises plain Exceptions for both
+            raise FmuFailure(f"{exc}") from exc
         return Instance(self, slave)
 
 
@@ -145,7 +161,13 @@ class Instance:
         return self
 
     def outputs(self) -> np.ndarray:
-        return np.array(self.slave.getReal(self.fmu.out_vrs)) if self.fmu.out_vrs else np.zeros(0)
+        getters = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
+                   "Enumeration": self.slave.getInteger, "Boolean": self.slave.getBoolean}
+        values = []
+        for kind, vrs in self.fmu.out_vrs_by_type.items():
+            if vrs:
+                values += getters[kind](vrs)
+        return np.array(values, dtype=float)
 
     def step(self, k, t, h, offset=0) -> np.ndarray:
         """Set the inputs of point k, step from t by h, return the outputs."""
@@ -209,16 +231,25 @@ class Context:
 
 
 def check_calling_sequence(c: Context):
+    """Every call of the standard sequence, from the start values, succeeds (a call that fails
+    raises FMICallException: the worker reports the function and status)."""
     fmu = c.fmu
-    rows = fresh_run(fmu, grid(fmu), label="sequence")
+    fresh_run(fmu, grid(fmu), label="sequence")
+    return True, (f"instantiate, setupExperiment, enter/exitInitializationMode, {STEPS} × (set inputs, "
+                  f"doStep of {fmu.h:g} s, get {len(fmu.outputs)} outputs), terminate, freeInstance: "
+                  f"fmi2OK or fmi2Warning")
+
+
+def check_clean_run(c: Context):
+    fmu = c.fmu
+    rows = fresh_run(fmu, grid(fmu), label="clean")
     if not np.isfinite(rows).all():
         row, col = map(int, np.argwhere(~np.isfinite(rows))[0])
         return False, f"{fmu.outputs[col].name} = {rows[row, col]} after step {row}"
     complaints = c.log.complaints()
     if complaints:
-        return False, f"calls succeeded but the FMU logged: {complaints[0]}"
-    return True, (f"instantiate, setupExperiment, enter/exitInitializationMode, {STEPS} doStep of "
-                  f"{fmu.h:g} s, terminate, freeInstance: all fmi2OK, {len(fmu.outputs)} outputs finite")
+        return False, f"the calls succeeded but the FMU logged: {complaints[0]}"
+    return True, f"{len(fmu.outputs)} outputs finite at {STEPS + 1} points, nothing logged at Discard level or worse"
 
 
 def check_reset(c: Context):
@@ -267,6 +298,8 @@ def _compare_interleaved(groups, points, what):
 
 def check_instances(c: Context):
     fmu, points = c.fmu, grid(c.fmu)
+    if fmu.only_once:
+        return None, "canBeInstantiatedOnlyOncePerProcess is true"
     return _compare_interleaved([[(fmu, 0), (fmu, 1)], [(fmu, 0), (fmu, 1), (fmu, 2)]], points,
                                 f"2 and 3 instances stepped in turn, each fed its own inputs, equal "
                                 f"bit for bit to each run alone ({len(points)} steps)")
@@ -276,6 +309,8 @@ def check_instances_with_partner(c: Context):
     if c.partner is None:
         return None, "no --with FMU given"
     fmu, partner = c.fmu, c.partner
+    if fmu.only_once or partner.only_once:
+        return None, "canBeInstantiatedOnlyOncePerProcess is true"
     h = max(fmu.h, partner.h)
     points = [(k, k * h, h) for k in range(STEPS)]
     return _compare_interleaved([[(fmu, 0), (partner, 0), (fmu, 1)]], points,
@@ -290,6 +325,8 @@ def check_variable_step(c: Context):
     fmu = c.fmu
     if not fmu.variable_step:
         return None, "canHandleVariableCommunicationStepSize is false"
+    if not fmu.outputs:
+        return None, "the FMU has no output to compare"
     fixed = [(k, k * fmu.h, fmu.h) for k in range(STEPS // 2)]
     split = []
     for k, t, h in fixed:
@@ -309,9 +346,12 @@ def check_variable_step(c: Context):
                   f"(largest deviation {worst:.1e} of the output's scale)")
 
 
-def _refusal(c: Context, action, names=()):
+def _refusal(c: Context, action, names=(), what=""):
     """Run `action(instance)` on a fresh instance; it must fail with a log message (naming
-    `names` if given) and leave a host that frees the instance and still runs another one."""
+    `names` if given) and leave a host that frees the instance and still runs another one.
+    `what` (e.g. "g = nan") says what was accepted, if it was.
+    Whether the FMU must refuse is the check's basis; that a refusal comes with a message and
+    leaves other instances working is FMI 2.0 §2.1.3 for every fmi2Error or fmi2Discard."""
     from fmpy.fmi1 import FMICallException
 
     fmu = c.fmu
@@ -323,19 +363,27 @@ def _refusal(c: Context, action, names=()):
     except FMICallException as exc:
         status, function = exc.status, exc.function
     complaints = c.log.complaints(mark)
-    instance.free()
-    gc.collect()            # a double release inside the FMU shows up here, in this check
-    fresh_run(fmu, grid(fmu, 2), label="after")
+    try:
+        instance.free()
+        gc.collect()            # a double release inside the FMU shows up here, in this check
+        fresh_run(fmu, grid(fmu, 2), label="after")
+    except (FMICallException, FmuFailure) as exc:
+        if status in (2, 3):
+            return False, (f"{function} → {_status_name(status)}, then freeing the instance and running "
+                           f"a fresh one failed: {exc}"), STATUS_RULE
+        raise
     if status is None:
-        return False, "accepted without complaint" + (f" (it logged: {complaints[0]})" if complaints else "")
+        return False, (f"{what} " if what else "") + "accepted without complaint" + \
+            (f" (it logged: {complaints[0]})" if complaints else "")
     accepted = status in (2, 3) or (status == 4 and fmu.pythonfmu)
     if not accepted:
         return False, f"{function} returned {_status_name(status)}; fmi2Error or fmi2Discard expected"
+    if not complaints:
+        return False, f"{function} returned {_status_name(status)} without calling the logger", STATUS_RULE
     named = [m for m in complaints if all(n in m for n in names)]
     if not named:
-        return False, (f"{function} returned {_status_name(status)} but logged no message"
-                       + (f" naming {', '.join(names)}" if names else "")
-                       + (f" (it logged: {complaints[0]})" if complaints else ""))
+        return False, (f"{function} returned {_status_name(status)} but logged no message naming "
+                       f"{', '.join(names)} (it logged: {complaints[0]})")
     note = " (PythonFMU 0.7.0 reports every exception as fatal)" if status == 4 else ""
     return True, f"{function} → {_status_name(status)}{note}: {named[0]}; instance freed, host alive"
 
@@ -351,18 +399,41 @@ def _contract_inputs(c: Context):
     return names
 
 
+IGNORED_STEPS = 3      # steps over which an accepted bad input must leave every output unchanged
+
+
 def _bad_input(value, pick):
+    """The input refused, or (an input the FMU does not use) without any effect on the outputs
+    over a few steps: what must not happen is a bad value turning silently into outputs."""
     def check(c: Context):
         names = _contract_inputs(c)
         if not names:
             return None, "the FMU has no Real input"
         name = pick(names)
+        rows = []
 
-        def action(instance):
+        def steps(instance, values):
             instance.initialise()
-            instance.set({name: value})
-            instance.slave.doStep(0.0, c.fmu.h)
-        return _refusal(c, action, [name])
+            instance.set(values)
+            for k in range(IGNORED_STEPS):
+                instance.slave.doStep(k * c.fmu.h, c.fmu.h)
+                rows.append(instance.outputs())
+        result = _refusal(c, lambda instance: steps(instance, {name: value}), [name])
+        if result[0] is False and "accepted without complaint" in result[1]:
+            with_bad, rows[:] = np.array(rows), []
+            instance = c.fmu.instance("unused")
+            steps(instance, {})
+            instance.free()
+            if np.isfinite(with_bad).all() and not difference(c.fmu, np.array(rows), with_bad):
+                return True, (f"{name} = {value} accepted, without any effect on the {len(c.fmu.outputs)} "
+                              f"outputs over {IGNORED_STEPS} steps (an input the FMU does not use)")
+            if np.isfinite(with_bad).all():
+                return False, (f"{name} = {value} accepted without complaint, and the outputs changed: "
+                               f"{difference(c.fmu, np.array(rows), with_bad)}")
+            row, col = map(int, np.argwhere(~np.isfinite(with_bad))[0])
+            return False, (f"{name} = {value} accepted without complaint: {c.fmu.outputs[col].name} = "
+                           f"{with_bad[row, col]} after step {row + 1}")
+        return result
     return check
 
 
@@ -377,7 +448,7 @@ def _bad_parameter(value, pick):
         if not names:
             return None, "the FMU has no fixed Real parameter"
         name = pick(names)
-        return _refusal(c, _initialise_with(c, name, value), [name])
+        return _refusal(c, _initialise_with(c, name, value), [name], f"{name} = {value}")
     return check
 
 
@@ -390,14 +461,15 @@ def _initialise_with(c: Context, name, value):
 
 
 def check_negative_step(c: Context):
-    return _refusal(c, lambda i: (i.initialise(), i.slave.doStep(0.0, -c.fmu.h)))
+    return _refusal(c, lambda i: (i.initialise(), i.slave.doStep(0.0, -c.fmu.h)),
+                    what=f"fmi2DoStep(0, {-c.fmu.h:g}) after initialisation:")
 
 
 def check_step_before_initialisation(c: Context):
     def action(instance):
         instance.slave.setupExperiment(startTime=0.0)
         instance.slave.doStep(0.0, c.fmu.h)
-    return _refusal(c, action)
+    return _refusal(c, action, what="fmi2DoStep before fmi2EnterInitializationMode:")
 
 
 def check_fixed_parameter_after_initialisation(c: Context):
@@ -406,40 +478,67 @@ def check_fixed_parameter_after_initialisation(c: Context):
         return None, "the FMU has no fixed Real parameter"
     name = names[0]
     start = float(c.fmu.variables[name].start or 0.0)
-    return _refusal(c, lambda i: (i.initialise(), i.set({name: start * 1.5 + 1.0})), [name])
+    return _refusal(c, lambda i: (i.initialise(), i.set({name: start * 1.5 + 1.0})), [name],
+                    f"{name} = {start * 1.5 + 1.0:g} after initialisation")
 
 
-def check_out_of_range_parameter(c: Context):
-    """The role's bounded parameters, else the declared min/max of the first bounded one."""
-    values = {n: v for n, v in OUT_OF_RANGE.get(c.role, {}).items() if n in c.fmu.variables}
-    if not values:
-        for v in c.fmu.md.modelVariables:
-            if v.causality == "parameter" and v.type == "Real" and (v.min is not None or v.max is not None):
-                values = {v.name: float(v.min) - 1.0 - abs(float(v.min)) if v.min is not None
-                          else float(v.max) + 1.0 + abs(float(v.max))}
-                break
-    if not values:
-        return None, "no --role and no parameter with a declared min or max"
+def _out_of_range(c: Context, values):
     results = []
     for name, value in values.items():
-        ok, message = _refusal(c, _initialise_with(c, name, value), [name])
+        ok, message, *basis = _refusal(c, _initialise_with(c, name, value), [name])
+        if basis:
+            return False, f"{name} = {value:g}: {message}", *basis
         results.append((ok, f"{name} = {value:g}: {message}"))
     return all(ok for ok, _ in results), "; ".join(m for _, m in results)
 
 
+def check_out_of_range_parameter(c: Context):
+    """The first Real parameter with a declared min or max, set outside it."""
+    for v in c.fmu.md.modelVariables:
+        if v.causality == "parameter" and v.type == "Real" and v.variability != "constant" and \
+                (v.min is not None or v.max is not None):
+            value = float(v.min) - 1.0 - abs(float(v.min)) if v.min is not None else \
+                float(v.max) + 1.0 + abs(float(v.max))
+            return _out_of_range(c, {v.name: value})
+    return None, "no Real parameter with a declared min or max"
+
+
+def check_role_parameter_range(c: Context):
+    """The parameters the role's contract bounds, where the FMU declares them."""
+    if c.role is None:
+        return None, "no --role given (plant or controller)"
+    values = {n: v for n, v in OUT_OF_RANGE[c.role].items() if n in c.fmu.variables}
+    if not values:
+        return None, f"the FMU declares none of the {c.role}'s bounded parameters ({', '.join(OUT_OF_RANGE[c.role])})"
+    return _out_of_range(c, values)
+
+
 def check_sampling(c: Context):
     """interface.md for a controller sampling at t = k·T: a step longer than T and a step that
-    passes a sample instant are refused with a message; between samples the output holds."""
+    passes a sample instant are refused with a message; between samples the contract's outputs
+    (the actuator signals) hold. Diagnostics may move between samples (e.g. a reference given
+    at every communication point), so they are left out where the contract's outputs exist."""
     if c.role != "controller":
         return None, "only for --role controller"
     fmu = c.fmu
+    if "T" not in fmu.variables or fmu.variables["T"].type != "Real":
+        return None, "the FMU has no Real parameter T: the sampling rule applies where T exists"
+    if not fmu.outputs:
+        return None, "the FMU has no output to watch"
     T = float(fmu.parameters.get("T", fmu.variables["T"].start))
     problems, notes = [], []
 
+    from cosim.interface import joint_counts, required_variables
+
+    signals = {n for n, causality, _ in required_variables("controller", *joint_counts(list(fmu.variables)))
+               if causality == "output"}
+    watched = np.array([v.name in signals for v in fmu.outputs]) if any(v.name in signals for v in fmu.outputs) \
+        else np.ones(len(fmu.outputs), dtype=bool)
     instance = fmu.instance("hold").initialise()
-    held = instance.step(0, 0.0, T / 2)
-    between = instance.step(1, T / 2, T / 2)        # new inputs, no sample instant inside
-    sampled = instance.step(2, T, T / 2)
+    held, between, sampled = (np.where(watched, row, 0.0) for row in (
+        instance.step(0, 0.0, T / 2),
+        instance.step(1, T / 2, T / 2),             # new inputs, no sample instant inside
+        instance.step(2, T, T / 2)))
     instance.free()
     if difference(fmu, held[None], between[None]):
         problems.append(f"the output changed between samples: {difference(fmu, held[None], between[None])}")
@@ -448,11 +547,13 @@ def check_sampling(c: Context):
     for what, action in (("a step of 1.5 T", lambda i: (i.initialise(), i.slave.doStep(0.0, 1.5 * T))),
                          ("a step from T/2 past T", lambda i: (i.initialise(), i.slave.doStep(0.0, T / 2),
                                                               i.slave.doStep(T / 2, T)))):
-        ok, message = _refusal(c, action)
+        ok, message, *basis = _refusal(c, action)
+        if basis:
+            return False, f"{what}: {message}", *basis
         (notes if ok else problems).append(f"{what}: {message}")
     if problems:
         return False, "; ".join(problems)
-    return True, f"T = {T:g} s: output held between samples; " + "; ".join(notes)
+    return True, (f"T = {T:g} s: {int(watched.sum())} outputs held between samples; " + "; ".join(notes))
 
 
 def _state_run(fmu: Fmu):
@@ -528,8 +629,73 @@ def check_state_serialize(c: Context):
                   f"stepped one of other parameters continues the run bit for bit")
 
 
+def check_model_exchange_states(c: Context):
+    """FMI 2.0 §2.2.8: the variables the `derivative` attributes of Derivatives name are the
+    continuous-time states, in that order (§3.2.2: fmi2GetContinuousStates, fmi2GetDerivatives).
+    A state mapping that names the wrong variables passes every static check where those are
+    continuous Reals too; it shows here, in Continuous-Time Mode, before and after
+    fmi2SetContinuousStates of states moved away from their start values."""
+    from ctypes import POINTER, c_double
+
+    from fmpy.fmi2 import FMU2Model
+
+    fmu = c.fmu
+    if fmu.md.modelExchange is None:
+        return None, "no ModelExchange interface"
+    derivatives = [u.variable for u in fmu.md.derivatives]
+    if not derivatives:
+        return None, "no continuous-time states (no Derivatives)"
+    states = [d.derivative for d in derivatives]
+    if any(s is None or s.type != "Real" or s.variability != "continuous" or s.causality not in ("local", "output")
+           for s in states) or len({id(s) for s in states}) < len(states):
+        return None, "Derivatives does not name distinct continuous-time states (see model-structure)"
+    nx = len(states)
+    model = FMU2Model(guid=fmu.md.guid, unzipDirectory=fmu.dir, modelIdentifier=fmu.md.modelExchange.modelIdentifier,
+                      instanceName="me")
+    try:
+        model.instantiate(loggingOn=True)
+    except Exception as exc:                    # FMPy raises a plain Exception
+        raise FmuFailure(f"{exc}") from exc
+
+    def vector(function):
+        values = np.zeros(nx)
+        function(values.ctypes.data_as(POINTER(c_double)), nx)
+        return values
+
+    def compare(when):
+        problems = []
+        for what, api, variables in (("fmi2GetContinuousStates", model.getContinuousStates, states),
+                                     ("fmi2GetDerivatives", model.getDerivatives, derivatives)):
+            through_api = vector(api)
+            through_names = np.array(model.getReal([v.valueReference for v in variables]))
+            for i in np.flatnonzero(np.abs(through_api - through_names) > 1e-12 * (1 + np.abs(through_names))):
+                problems.append(f"{when}: {what}[{i}] = {float(through_api[i])!r}, but {variables[i].name} = "
+                                f"{float(through_names[i])!r}")
+        return problems
+
+    model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    model.exitInitializationMode()
+    for _ in range(100):                        # event iteration at the start (Event Mode)
+        if not model.newDiscreteStates()[0]:
+            break
+    model.enterContinuousTimeMode()
+    problems = compare("after initialisation")
+    moved = vector(model.getContinuousStates) + 0.01 * (1.0 + np.arange(nx))
+    model.setContinuousStates(moved.ctypes.data_as(POINTER(c_double)), nx)
+    problems += compare("after fmi2SetContinuousStates")
+    model.terminate()
+    model.freeInstance()
+    if problems:
+        return False, "; ".join(problems[:4]) + (f"; … ({len(problems)} in all)" if len(problems) > 4 else "")
+    return True, (f"nx = {nx}: fmi2GetContinuousStates and fmi2GetDerivatives equal "
+                  f"{', '.join(s.name for s in states)} and {', '.join(d.name for d in derivatives)}, "
+                  f"before and after fmi2SetContinuousStates")
+
+
 HOST_CHECKS = {
     "calling-sequence": check_calling_sequence,
+    "clean-run": check_clean_run,
     "reset": check_reset,
     "instances": check_instances,
     "instances-with-partner": check_instances_with_partner,
@@ -537,6 +703,7 @@ HOST_CHECKS = {
     "sampling": check_sampling,
     "state-get-set": check_state_get_set,
     "state-serialize": check_state_serialize,
+    "me-states": check_model_exchange_states,
     "bad-input.nan-input": _bad_input(math.nan, lambda names: names[0]),
     "bad-input.inf-input": _bad_input(math.inf, lambda names: names[-1]),
     "bad-input.nan-parameter": _bad_parameter(math.nan, lambda names: names[0]),
@@ -545,31 +712,48 @@ HOST_CHECKS = {
     "bad-input.step-before-init": check_step_before_initialisation,
     "bad-input.fixed-parameter-after-init": check_fixed_parameter_after_initialisation,
     "bad-input.out-of-range-parameter": check_out_of_range_parameter,
+    "role-parameter-range": check_role_parameter_range,
 }
 
 
-def worker(args) -> None:
+def _run_one(name, context: Context) -> dict:
+    """One check as a results record: its finding, or the FMU's failure (a call that returned
+    fmi2Error or worse, an FMU that cannot be loaded), or the checker's error."""
     from fmpy.fmi1 import FMICallException
 
+    basis = None
+    try:
+        with contextlib.redirect_stdout(context.log.buffer):
+            passed, message, *basis = HOST_CHECKS[name](context)
+            gc.collect()
+        status = "skip" if passed is None else ("pass" if passed else "fail")
+    except FMICallException as exc:
+        complaints = context.log.complaints()
+        status, message = "fail", f"{exc}" + (f": {complaints[-1]}" if complaints else "")
+    except FmuFailure as exc:
+        status, message = "fail", f"the FMU could not be loaded or instantiated: {exc}"
+    except Exception as exc:                # noqa: BLE001 - a fault of the checker, not a verdict
+        outcome = checker_error(name, exc)
+        status, message = outcome.status, outcome.message
+    record = {"check": name, "status": status, "message": message}
+    if basis:
+        record.update(basis=basis[0].kind, source=basis[0].source)
+    return record
+
+
+def worker(args) -> None:
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as workdir, open(args.results, "a") as out:
-        fmu = Fmu(args.fmu, workdir, dict(p.split("=", 1) for p in args.set), ROLE_PARAMETERS.get(args.role),
-                  args.step)
-        partner = Fmu(args.partner, workdir, {}) if args.partner else None
+        try:
+            fmu = Fmu(args.fmu, workdir, dict(p.split("=", 1) for p in args.set),
+                      ROLE_PARAMETERS.get(args.role), args.step)
+            partner = Fmu(args.partner, workdir, {}) if args.partner else None
+        except Exception as exc:            # noqa: BLE001 - reported for every check
+            out.write(json.dumps({"setup": f"{type(exc).__name__}: {exc}"}) + "\n")
+            return
         for name in args.checks:
             out.write(json.dumps({"start": name}) + "\n")
             out.flush()
-            log = Log()
-            try:
-                with contextlib.redirect_stdout(log.buffer):
-                    passed, message = HOST_CHECKS[name](Context(fmu, args.role, partner, log))
-                    gc.collect()
-            except FMICallException as exc:
-                complaints = log.complaints()
-                passed, message = False, f"{exc}" + (f": {complaints[-1]}" if complaints else "")
-            except Exception as exc:        # the check's own expectations about the FMU failed
-                passed, message = False, f"{type(exc).__name__}: {exc}"
-            status = "skip" if passed is None else ("pass" if passed else "fail")
-            out.write(json.dumps({"check": name, "status": status, "message": message}) + "\n")
+            out.write(json.dumps(_run_one(name, Context(fmu, args.role, partner, Log()))) + "\n")
             out.flush()
 
 
@@ -577,8 +761,17 @@ def worker(args) -> None:
 
 def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=None) -> list[Outcome]:
     """Run `checks` in worker processes, restarting after a crash; outcomes in `checks` order."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as exc:                # noqa: BLE001 - FMPy's reader refuses the description
+        return [Outcome(c, "skip", unreadable(exc)) for c in checks]
     done: dict[str, Outcome] = {}
-    remaining = list(checks)
+    if md.coSimulation is None:
+        done = {c: Outcome(c, "skip", "no CoSimulation interface: this check runs Co-Simulation")
+                for c in checks if c not in MODEL_EXCHANGE_CHECKS}
+    remaining = [c for c in checks if c not in done]
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as tmp:
         while remaining:
             results = Path(tmp) / f"results{len(done)}.jsonl"
@@ -593,18 +786,32 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
             except subprocess.TimeoutExpired as exc:
                 failure = f"the host process did not finish within {WORKER_TIMEOUT:g} s" + \
                           _tail(exc.stderr.decode() if isinstance(exc.stderr, bytes) else exc.stderr)
-            started = None
-            if results.exists():
-                for line in results.read_text().splitlines():
-                    record = json.loads(line)
-                    if "start" in record:
-                        started = record["start"]
-                    else:
-                        done[record["check"]] = Outcome(record["check"], record["status"], record["message"])
-                        started = None
+            started, lines = None, results.read_text().splitlines() if results.exists() else []
+            for line in lines:
+                record = json.loads(line)
+                if "setup" in record:
+                    return [*(done[c] for c in checks if c in done),
+                            *(Outcome(c, "error", f"checker error: the worker could not set up: {record['setup']}")
+                              for c in remaining)]
+                if "start" in record:
+                    started = record["start"]
+                else:
+                    done[record["check"]] = Outcome(**record)
+                    started = None
             if failure is None and started is None:
                 break
-            crashed = started or remaining[0]
+            pending = [c for c in remaining if c not in done]
+            if started is None and not pending:     # every check done, then the process died
+                last = remaining[-1]
+                done[last] = Outcome(last, "fail", f"{failure} (at exit, after this check, the last of its "
+                                                   f"process; it had found: {done[last].message})")
+                break
+            if not lines:                           # before any check: the worker itself, not the FMU
+                done.update({c: Outcome(c, "error", f"checker error: the worker process failed before its first check: "
+                                             f"{failure.replace(' during this check', '')}")
+                             for c in pending})
+                break
+            crashed = started or pending[0]
             done[crashed] = Outcome(crashed, "fail", failure or "the host process stopped in this check")
             remaining = [c for c in remaining if c not in done]
     return [done[c] for c in checks]
