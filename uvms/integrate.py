@@ -5,6 +5,10 @@ State y = [r0 (3), quaternion (4), φ (n), v0 (3), ω0 (3), φ̇ (n)]. Two schem
 - adaptive Dormand–Prince 5(4) with error control on every state component (rtol, atol).
 The quaternion is integrated as a 4-vector and renormalised after every (sub-)step, which keeps
 the error of the unit constraint at round-off without changing the order of the scheme.
+
+An optional base wrench given in the base frame Σ_0 as a function of the time into the step
+(thrusters fixed on the base, uvms/thrusters.py) is added to the held input, rotated into Σ_I
+with the attitude of each stage: it turns with the base during the step.
 """
 from __future__ import annotations
 
@@ -14,7 +18,7 @@ import numpy as np
 
 from .dynamics import forward_dynamics
 from .model import Data, Model
-from .rotations import quaternion_rate
+from .rotations import matrix_from_quaternion, quaternion_rate
 
 # Dormand–Prince 5(4) tableau (Hairer, Nørsett, Wanner, "Solving ODEs I", Table 5.2)
 _DP_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
@@ -61,11 +65,21 @@ class Integrator:
         self._y_new = np.zeros(n)
         self._err = np.zeros(n)
         self.evaluations = 0
+        self._base_wrench = None
+        self._u = np.zeros(model.nv)
+        self._wrench = np.zeros(6)
+        self._rotation = np.zeros((3, 3))
 
-    def derivative(self, y, u, out) -> np.ndarray:
+    def derivative(self, y, u, out, t: float = 0.0) -> np.ndarray:
         model = self.model
         nq = model.nq
         q, qd = y[:nq], y[nq:]
+        if self._base_wrench is not None:
+            wrench, R = self._base_wrench(t, self._wrench), matrix_from_quaternion(q[3:7], self._rotation)
+            np.copyto(self._u, u)
+            u = self._u
+            u[:3] += R @ wrench[:3]
+            u[3:6] += R @ wrench[3:]
         out[:3] = qd[:3]
         quaternion_rate(q[3:7], qd[3:6], out[3:7])
         out[7:nq] = qd[6:]
@@ -73,28 +87,35 @@ class Integrator:
         self.evaluations += 1
         return out
 
-    def advance(self, y, u, h: float) -> np.ndarray:
-        """y(t) → y(t + h) in place, u held constant."""
+    def advance(self, y, u, h: float, base_wrench=None) -> np.ndarray:
+        """y(t) → y(t + h) in place, u held constant.
+
+        base_wrench(s, out) → out: a wrench (force; torque about r0) in Σ_0 at s ∈ [0, h] into
+        the step, added to u's base part in Σ_I with each stage's attitude."""
         if h <= 0.0:
             return y
-        if self.method == "rk4":
-            steps = max(1, math.ceil(h / self.max_step - 1e-9))
-            dt = h / steps
-            for _ in range(steps):
-                self._rk4(y, u, dt)
-        else:
-            self._dopri5(y, u, h)
+        self._base_wrench = base_wrench
+        try:
+            if self.method == "rk4":
+                steps = max(1, math.ceil(h / self.max_step - 1e-9))
+                dt = h / steps
+                for i in range(steps):
+                    self._rk4(y, u, dt, i * dt)
+            else:
+                self._dopri5(y, u, h)
+        finally:
+            self._base_wrench = None
         return y
 
-    def _rk4(self, y, u, dt):
+    def _rk4(self, y, u, dt, t0=0.0):
         k, tmp = self._k, self._y
-        self.derivative(y, u, k[0])
+        self.derivative(y, u, k[0], t0)
         np.multiply(k[0], 0.5 * dt, out=tmp); tmp += y
-        self.derivative(tmp, u, k[1])
+        self.derivative(tmp, u, k[1], t0 + 0.5 * dt)
         np.multiply(k[1], 0.5 * dt, out=tmp); tmp += y
-        self.derivative(tmp, u, k[2])
+        self.derivative(tmp, u, k[2], t0 + 0.5 * dt)
         np.multiply(k[2], dt, out=tmp); tmp += y
-        self.derivative(tmp, u, k[3])
+        self.derivative(tmp, u, k[3], t0 + dt)
         k[1] += k[2]
         k[1] *= 2.0
         k[1] += k[0]
@@ -118,7 +139,7 @@ class Integrator:
                 for j, a in enumerate(_DP_A[s]):
                     if a:
                         ytmp += (dt * a) * k[j]
-                self.derivative(ytmp, u, k[s])
+                self.derivative(ytmp, u, k[s], t + _DP_C[s] * dt)
             ynew[:] = ytmp                               # stage 7 is the 5th-order solution (FSAL)
             err[:] = 0.0
             for j, e in enumerate(_DP_E):

@@ -17,6 +17,14 @@ The equations, with the paper's numbers (formulation.md §5 is the reading used 
 
 S_0e = blockdiag{E3, S(ψ0), per arm E (positions) / S(ψ_e) restricted to σ (angles)}, S of (10).
 ν_d(k+1) is formed at sample k with S_0e(k): the attitude at k+1 is not yet known.
+
+Free-floating mode (formulation §6): the base is not actuated. The top block row of W becomes
+the momentum rows [C D] of (8), so ν = [s; χ̇e] with s = [η; μ] (added mass included, μ about
+the origin of Σ_I), and those rows of (14) say how s must change: by the nominal model's
+unforced momentum rate ṡ_ext (gravity, buoyancy, drag) over the sample, with no reference and
+no feedback: T·f(k) = [T·ṡ_ext(k) − {C D}(k)·q̇2(k) + {C D}(k−1)·q̇2(k); (13) for the tips].
+α_d is then the acceleration with which the tips track while the base floats; the base rows of
+u are zero (no thrust) and the arms' torques are M̂·α_d + b̂_C + f̂_D.
 """
 from __future__ import annotations
 
@@ -24,13 +32,16 @@ import math
 
 import numpy as np
 
-from .dynamics import inverse_dynamics, tip_jacobians, update_kinematics
+from .dynamics import inverse_dynamics, momentum_matrices, tip_jacobians, update_kinematics
 from .model import Data, Model
 from .rotations import rpy_from_matrix, rpy_rate_matrix, wrap_angle
+from .spatial import force_cross, motion_cross
 
 POSE_COMPONENTS = ("x", "y", "z", "roll", "pitch", "yaw")
 # a pose component's FMU signal below its owner ("base" or "arm_R.tip")
 POSE_SIGNALS = ("position[1]", "position[2]", "position[3]", "rpy[1]", "rpy[2]", "rpy[3]")
+BASE_CONTROLLED, FREE_FLOATING = "base-controlled", "free-floating"
+MODES = (BASE_CONTROLLED, FREE_FLOATING)
 
 
 class TaskSpace:
@@ -64,7 +75,11 @@ class Rac:
     """
 
     def __init__(self, model: Model, T: float, lam, gam, *, sigma_threshold: float = 0.04,
-                 damping: float = 0.04):
+                 damping: float = 0.04, mode: str = BASE_CONTROLLED):
+        if mode not in MODES:
+            raise ValueError(f"mode = {mode!r}: choose one of {', '.join(MODES)}")
+        self.mode = mode
+        self.free_floating = mode == FREE_FLOATING
         self.model = model
         self.task = task = TaskSpace(model)
         if not (T > 0.0 and math.isfinite(T)):
@@ -162,6 +177,8 @@ def rac_step(rac: Rac, state: RacState, q, qd, reference) -> np.ndarray:
     xd_prev, xd, xd_next = reference
     update_kinematics(rac.model, state.data, q)
     x = task_vector(rac, state)
+    if rac.free_floating:
+        state.W[:6, :6], state.W[:6, 6:] = momentum_matrices(rac.model, state.data, q)
     if state.k == 0:
         # no sample k − 1: no feedback from the past and no change of W to differentiate
         state.W_prev[:] = state.W
@@ -194,12 +211,39 @@ def rac_step(rac: Rac, state: RacState, q, qd, reference) -> np.ndarray:
     np.subtract(state.nu_d_next, state.nu_d, out=rhs)
     rhs += rac.lam * state.e_nu
     rhs += T * state.f
+    if rac.free_floating:
+        # the momentum rows: no reference and no feedback, only what the fluid and gravity do
+        rhs[:6] = T * (state.f[:6] + unforced_momentum_rate(rac.model, state.data, qd))
     pseudo_inverse_apply(rac, state, rhs, state.alpha_d)
     state.alpha_d /= T
 
     state.u[:] = inverse_dynamics(rac.model, state.data, q, qd, state.alpha_d, kinematics=False)
+    if rac.free_floating:
+        state.u[:6] = 0.0
 
     state.W_prev[:] = state.W
     state.e_x_prev[:] = state.e_x
     state.k += 1
     return state.u
+
+
+def unforced_momentum_rate(model: Model, data: Data, qd) -> np.ndarray:
+    """ṡ = d/dt [η; μ] with no base wrench, from the kinematics in data (whatever the joints do).
+
+    The base rows of (9) say d/dt Σ I_i·V_i = (base wrench) + Σ w_ext,i when the fluid is still:
+    gravity, buoyancy and drag. In a current the added-mass wrench of the dynamics is that of the
+    relative twist V_r = V − V_c, and d/dt(I_A·V) differs from it by
+    V_c ×* (I_A·V_r) + V ×* (I_A·V_c) − I_A·(V × V_c) per body, which is added.
+    """
+    inverse_dynamics(model, data, None, qd, None, kinematics=False)   # fills V and w_ext
+    rate = data.f_external.sum(axis=0)                                 # [n_O; f]
+    if model.has_current:
+        V = data.V
+        current = np.zeros(6)
+        current[3:] = model.current
+        added = data.inertia_parts[1]
+        relative = V - current
+        rate = rate + (force_cross(current, (added @ relative[:, :, None])[..., 0])
+                       + force_cross(V, added @ current)
+                       - (added @ motion_cross(V, current)[:, :, None])[..., 0]).sum(axis=0)
+    return np.concatenate([rate[3:], rate[:3]])

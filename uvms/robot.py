@@ -9,6 +9,8 @@ first link) turned by `offset_rpy`; the joint then turns it about `joint_axis` (
 
 The flat parameter view (`parameters`, `with_parameters`) is what the FMUs expose:
 `base.mass`, `base.com[2]`, `arm_R.mount.position[1]`, `arm_R.link[2].length`, …
+Thrusters (optional `[[thrusters]]`, fixed on the base) are not in that view: their layout is
+part of the vehicle a plant FMU is built for (see uvms/thrusters.py).
 """
 from __future__ import annotations
 
@@ -70,12 +72,23 @@ class Arm:
 
 
 @dataclass(frozen=True)
+class Thruster:
+    """A thruster fixed on the base: it pushes along `direction` through `position` (both in Σ_0)."""
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float]     # unit vector: positive thrust pushes the base along it
+    forward_limit: float = math.inf           # N, largest thrust along `direction`
+    reverse_limit: float = math.inf           # N, largest thrust against it (a magnitude)
+    time_constant: float = 0.0                # s, first-order lag of the thrust (0: instantaneous)
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     name: str
     description: str
     base: Body
     arms: tuple[Arm, ...]
     source: str = "<memory>"
+    thrusters: tuple[Thruster, ...] = ()
 
     @property
     def n_joints(self) -> int:
@@ -152,6 +165,31 @@ class RobotDescription:
                     f"{self.source}: arm {arm.name}: task components {bad} not in {list(TASK_COMPONENTS)}")
             if len(set(arm.task)) != len(arm.task):
                 raise RobotFileError(f"{self.source}: arm {arm.name}: task {list(arm.task)} repeats a component")
+        if self.thrusters:
+            self._validate_thrusters()
+
+    def _validate_thrusters(self) -> None:
+        for i, thruster in enumerate(self.thrusters, 1):
+            where = f"{self.source}: thrusters[{i}]"
+            for key in ("position", "direction"):
+                if not all(math.isfinite(v) for v in getattr(thruster, key)):
+                    raise RobotFileError(f"{where}.{key} = {list(getattr(thruster, key))} is not finite")
+            if abs(math.hypot(*thruster.direction) - 1.0) > 1e-9:
+                raise RobotFileError(f"{where}.direction = {list(thruster.direction)} is not a unit vector")
+            for key in ("forward_limit", "reverse_limit"):
+                value = getattr(thruster, key)
+                if not value > 0.0:   # also refuses NaN; inf means unlimited
+                    raise RobotFileError(f"{where}.{key} = {value!r} must be > 0 (inf: unlimited)")
+            if not 0.0 <= thruster.time_constant < math.inf:
+                raise RobotFileError(f"{where}.time_constant = {thruster.time_constant!r} must be finite "
+                                     f"and >= 0 (0: instantaneous)")
+        from .thrusters import unreachable_wrenches   # numpy is needed only for a layout
+
+        missing = unreachable_wrenches(self.thrusters)
+        if missing:
+            raise RobotFileError(
+                f"{self.source}: the {len(self.thrusters)} thrusters cannot produce every base wrench the "
+                f"controller commands: nothing acts along {'; '.join(missing)}")
 
 
 def _vector_parameters(out, name, vector, unit, description):
@@ -225,7 +263,7 @@ def load_robot(path) -> RobotDescription:
 
 def robot_from_dict(raw: dict, source: str = "<memory>") -> RobotDescription:
     reader = _Reader(source)
-    reader.only(raw, "", {"name", "description", "base", "arms"})
+    reader.only(raw, "", {"name", "description", "base", "arms", "thrusters"})
     base = reader.body(reader.table(raw, "base", ""), "base", Body)
     arms = []
     for index, arm_raw in enumerate(reader.get(raw, "arms", "", list, default=[])):
@@ -249,10 +287,12 @@ def robot_from_dict(raw: dict, source: str = "<memory>") -> RobotDescription:
             mount_position=reader.vector(arm_raw, "mount_position", where, (0.0, 0.0, 0.0)),
             mount_rpy=reader.vector(arm_raw, "mount_rpy", where, (0.0, 0.0, 0.0)),
             task=tuple(task), links=links))
+    thrusters = tuple(reader.thruster(t, f"thrusters[{i}]")
+                      for i, t in enumerate(reader.get(raw, "thrusters", "", list, default=[]), 1))
     robot = RobotDescription(
         name=reader.get(raw, "name", "", str, default=Path(source).stem),
         description=reader.get(raw, "description", "", str, default=""),
-        base=base, arms=tuple(arms), source=source)
+        base=base, arms=tuple(arms), source=source, thrusters=thrusters)
     robot.validate()
     return robot
 
@@ -294,6 +334,23 @@ class _Reader:
         if len(value) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
             self.fail(where, key, f"{value!r} is not a list of 3 numbers")
         return tuple(float(v) for v in value)
+
+    def thruster(self, raw, where):
+        if not isinstance(raw, dict):
+            raise RobotFileError(f"{self.source}: {where} must be a table")
+        self.only(raw, where, {"position", "direction", "forward_limit", "reverse_limit", "time_constant"})
+        if "position" not in raw or "direction" not in raw:
+            self.fail(where, "position" if "position" not in raw else "direction", "missing")
+        direction = self.vector(raw, "direction", where, (0.0, 0.0, 0.0))
+        norm = math.hypot(*direction)
+        if not norm > 1e-9:
+            self.fail(where, "direction", f"{list(direction)} is zero")
+        return Thruster(
+            position=self.vector(raw, "position", where, (0.0, 0.0, 0.0)),
+            direction=tuple(d / norm for d in direction),
+            forward_limit=self.get(raw, "forward_limit", where, float, default=math.inf),
+            reverse_limit=self.get(raw, "reverse_limit", where, float, default=math.inf),
+            time_constant=self.get(raw, "time_constant", where, float, default=0.0))
 
     def body(self, raw, where, cls):
         if not isinstance(raw, dict):

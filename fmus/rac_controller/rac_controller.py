@@ -16,7 +16,7 @@ import numpy as np
 import uvms
 from fmus.common.facade import (FmuError, Interface, fmu_state_hooks, open_bundle,
                                 reports_errors)
-from uvms.rac import Rac, RacState, TaskSpace, rac_step
+from uvms.rac import BASE_CONTROLLED, MODES, Rac, RacState, TaskSpace, rac_step
 from uvms.rotations import quaternion_from_rpy, wrap_angle
 from uvms.trajectory import SCENARIOS, Trajectory, scenario_trajectory
 
@@ -106,6 +106,10 @@ class RacController(Fmi2Slave):
         for name, p in self.robot_parameters:
             io.declare(f"model.{name}", p.unit, f"nominal model: {p.description}", "parameter", "fixed",
                        start=p.value)
+        io.declare("mode", "", f"what the law actuates: '{BASE_CONTROLLED}' (base wrench and arms; the base "
+                   "follows its reference) or 'free-floating' (arms only: base.force, base.torque are zero, "
+                   "the momentum rows replace the base rows of W and the base floats)", "parameter", "fixed",
+                   start=BASE_CONTROLLED, kind="String")
 
     @reports_errors
     def exit_initialization_mode(self):
@@ -122,10 +126,12 @@ class RacController(Fmi2Slave):
             model = uvms.Model(robot, environment)
         except uvms.RobotFileError as exc:
             raise FmuError(f"nominal model (the model.* parameters): {exc}") from None
+        if io.text("mode") not in MODES:
+            raise FmuError(f"mode = {io.text('mode')!r}: choose one of {', '.join(MODES)}")
         try:
             self.rac = Rac(model, float(io["T"][0]), io["lambda"], io["gamma"],
                            sigma_threshold=float(io["W.sigma_threshold"][0]),
-                           damping=float(io["W.damping"][0]))
+                           damping=float(io["W.damping"][0]), mode=io.text("mode"))
         except ValueError as exc:
             raise FmuError(str(exc)) from None
         self.scenario = io.text("scenario")

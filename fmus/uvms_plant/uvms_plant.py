@@ -3,6 +3,8 @@
 Variables as in shared/design/interface.md; `n` (joints per arm) comes from the robot file the
 FMU was built for (resources/robot.toml). The model is built from the parameters when
 initialisation ends; each communication step integrates the state with the inputs held.
+A robot with thrusters gets the thruster variables (`_declare_thrusters`): its base wrench is
+then what its thrusters deliver (uvms/thrusters.py), integrated by the numpy Integrator.
 """
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
@@ -13,6 +15,7 @@ import uvms
 from fmus.common.facade import (FmuError, Interface, fmu_state_hooks, open_bundle,
                                 reports_errors)
 from uvms.integrate import Integrator
+from uvms.thrusters import ThrusterSet
 from uvms.rotations import matrix_from_quaternion, quaternion_from_rpy, rpy_from_matrix
 
 class UvmsPlant(Fmi2Slave):
@@ -26,7 +29,7 @@ class UvmsPlant(Fmi2Slave):
         self.interface = io = Interface()
         self._declare(io)
         io.attach(self)
-        self.model = self.data = self.integrator = None
+        self.model = self.data = self.integrator = self.thrusters = None
 
     def _declare(self, io: Interface) -> None:
         arms = list(zip(self.arms, self.robot.arms))
@@ -89,6 +92,25 @@ class UvmsPlant(Fmi2Slave):
         self.robot_parameters = list(self.robot.parameters().items())
         for name, p in self.robot_parameters:
             io.declare(name, p.unit, p.description, "parameter", "fixed", start=p.value)
+        if self.robot.thrusters:
+            self._declare_thrusters(io, len(self.robot.thrusters))
+
+    @staticmethod
+    def _declare_thrusters(io: Interface, count: int) -> None:
+        io.declare("thruster.command", "N", "thrust command of thruster {i} (used when thrusters.direct)",
+                   "input", "continuous", size=count)
+        io.declare("thruster.thrust", "N", "thrust of thruster {i} along its direction (negative: reverse)",
+                   "output", "continuous", size=count)
+        io.declare("base.applied_force", "N", "force of the thrusters on the base, inertial frame, "
+                   "component {i}", "output", "continuous", size=3)
+        io.declare("base.applied_torque", "N.m", "torque of the thrusters on the base about r0, inertial "
+                   "frame, component {i}", "output", "continuous", size=3)
+        io.declare("thrusters.scale", "1", "saturation of the last allocation: the factor (<= 1) the "
+                   "allocated thrusts were scaled by to respect every limit; 1 = within the limits",
+                   "output", "continuous")
+        io.declare("thrusters.direct", "", "false: allocate the commanded wrench base.force, base.torque to "
+                   "the thrusters; true: the thrusters follow thruster.command (each clipped to its limits) "
+                   "and base.force, base.torque are ignored", "parameter", "fixed", start=0.0, kind="Boolean")
 
     @reports_errors
     def exit_initialization_mode(self):
@@ -108,6 +130,9 @@ class UvmsPlant(Fmi2Slave):
             raise FmuError(str(exc)) from None
         self.model = model
         self.data = uvms.Data(model)
+        if robot.thrusters:
+            self.thrusters = ThrusterSet(robot.thrusters)
+            self.direct_commands = io["thruster.command"] if io["thrusters.direct"][0] else None
         self.integrator = Integrator(
             model, self.data, method="dopri5" if io["solver.adaptive"][0] else "rk4",
             max_step=float(io["solver.max_step"][0]), rtol=float(io["solver.rtol"][0]),
@@ -139,6 +164,9 @@ class UvmsPlant(Fmi2Slave):
             "energy": io["energy.kinetic"],
             "momentum": io.span("momentum.linear", "momentum.angular"),
         }
+        if self.thrusters is not None:
+            self.outputs.update(thrust=io["thruster.thrust"], scale=io["thrusters.scale"],
+                                applied=io.span("base.applied_force", "base.applied_torque"))
         self._publish()
         io.freeze()
 
@@ -148,7 +176,10 @@ class UvmsPlant(Fmi2Slave):
         np.isfinite(self.u, out=self.finite_u)
         if not self.finite_u.all():
             self.interface.require_finite(*self.input_groups)
-        self.integrator.advance(self.y, self.u, step_size)
+        if self.thrusters is None:
+            self.integrator.advance(self.y, self.u, step_size)
+        else:
+            self._advance_with_thrusters(step_size)
         np.isfinite(self.y, out=self.finite_y)
         if not self.finite_y.all():
             raise FmuError(f"the state became non-finite in the step from t = {current_time!r} "
@@ -158,13 +189,25 @@ class UvmsPlant(Fmi2Slave):
 
     _get_fmu_state, _set_fmu_state, _fmu_state_to_bytes, _fmu_state_from_bytes = fmu_state_hooks()
 
+    def _advance_with_thrusters(self, step_size):
+        commands = self.direct_commands
+        if commands is not None and not np.isfinite(commands).all():
+            self.interface.require_finite("thruster.command")
+        self.thrusters.advance(self.integrator, self.y, self.u, step_size, commands)
+
     def _hidden_state(self):
         # the inputs u and the parameters the model was built from are variables, saved anyway
-        return {"y": self.y, "step_guess": self.integrator.step_guess}
+        hidden = {"y": self.y, "step_guess": self.integrator.step_guess}
+        if self.thrusters is not None:
+            hidden.update({"thrust": self.thrusters.thrust, "thrusters.scale": self.thrusters.scale})
+        return hidden
 
     def _restore_hidden(self, hidden):
         self.y[:] = hidden["y"]
         self.integrator.step_guess = hidden["step_guess"]
+        if self.thrusters is not None:
+            self.thrusters.thrust[:] = hidden["thrust"]
+            self.thrusters.scale = hidden["thrusters.scale"]
 
     def _publish(self):
         """Write the outputs from the state (no new arrays beyond what uvms returns)."""
@@ -182,3 +225,7 @@ class UvmsPlant(Fmi2Slave):
             rpy_from_matrix(data.tip_rotation[arm], rpy)
         for joint, position in enumerate(out["joints"], start=1):
             position[:] = data.p[joint]
+        if self.thrusters is not None:
+            out["thrust"][:] = self.thrusters.thrust
+            out["scale"][0] = self.thrusters.scale
+            self.thrusters.applied_wrench(self.y, out["applied"])

@@ -49,10 +49,11 @@ class Run:
 
 
 def simulate(plant: uvms.Model, rac: Rac, scenario: str, seconds: float, *, jacobi: bool = False,
-             joints=None, kick=None, duration: float = 10.0) -> Run:
+             joints=None, kick=None, duration: float = 10.0, thrusters=None, log=None) -> Run:
     """Run `seconds` of the loop. Gauss–Seidel: u(k) acts on [t_k, t_k + T]; Jacobi: one sample
     later (the plant holds u(k − 1), u(−1) = 0). `kick` = (k, Δq̇2) adds Δq̇2 to the plant's
-    velocity just before sample k (a step disturbance)."""
+    velocity just before sample k (a step disturbance). `thrusters` (a ThrusterSet) makes the
+    plant's base wrench that of its thrusters; `log(k, y)` sees the plant state after each step."""
     T = rac.T
     steps = int(round(seconds / T))
     integrator = Integrator(plant, method="rk4", max_step=min(T, 0.0025))
@@ -69,9 +70,13 @@ def simulate(plant: uvms.Model, rac: Rac, scenario: str, seconds: float, *, jaco
             y[nq:] += kick[1]
         u = rac_step(rac, state, y[:nq], y[nq:], trajectory.samples(k))
         e_x[k], e_nu[k], u_log[k], sigma[k] = state.e_x, state.e_nu, u, state.sigma_min
-        if jacobi:
-            integrator.advance(y, held, T)
-            held[:] = u
+        applied = held if jacobi else u
+        if thrusters is None:
+            integrator.advance(y, applied, T)
         else:
-            integrator.advance(y, u, T)
+            thrusters.advance(integrator, y, applied, T)
+        if jacobi:
+            held[:] = u
+        if log is not None:
+            log(k, y)
     return Run(e_x, e_nu, u_log, sigma, rac.task)
