@@ -38,13 +38,29 @@ def allocation_matrix(thrusters) -> np.ndarray:
 
 
 def unreachable_wrenches(thrusters) -> list[str]:
-    """The base wrench directions (Σ_0) no combination of the thrusters produces, spelt out."""
+    """The base wrench directions (Σ_0) no combination of the thrusters produces, spelt out.
+
+    The unreachable subspace is written in reduced row-echelon form, which is unique: an axis
+    that is missing on its own (say torque x) appears as such, a tied pair as one combination."""
     B = allocation_matrix(thrusters)
     U, sigma, _ = np.linalg.svd(B, full_matrices=True)
     rank = int(np.sum(sigma > 1e-9 * max(1.0, float(sigma[0]) if sigma.size else 1.0)))
+    basis = U[:, rank:].T.copy()
+    row = 0
+    for column in range(6):
+        if row == len(basis):
+            break
+        pivot = row + int(np.argmax(np.abs(basis[row:, column])))
+        if abs(basis[pivot, column]) < 1e-9:
+            continue
+        basis[[row, pivot]] = basis[[pivot, row]]
+        basis[row] /= basis[row, column]
+        for other in range(len(basis)):
+            if other != row:
+                basis[other] -= basis[other, column] * basis[row]
+        row += 1
     missing = []
-    for direction in U[:, rank:].T:
-        direction = direction / direction[np.argmax(np.abs(direction))]   # largest component +1
+    for direction in basis:
         terms = [(c, name) for c, name in zip(direction, WRENCH_COMPONENTS) if abs(c) > 1e-9]
         missing.append(" + ".join(name if abs(c - 1.0) < 1e-9 else f"{c:.3g}·{name}" for c, name in terms))
     return missing
