@@ -14,6 +14,8 @@ import uvms
 from uvms.integrate import Integrator
 from uvms.rac import FREE_FLOATING, Rac, unforced_momentum_rate
 
+from tests.fmus.conftest import build
+
 from .closed_loop import paper_model, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -93,8 +95,7 @@ def test_in_water_the_tips_track_while_the_base_floats():
 @pytest.fixture(scope="module")
 def ssp(tmp_path_factory):
     out = tmp_path_factory.mktemp("build")
-    result = subprocess.run([sys.executable, "-m", "cosim.build", "--out", str(out)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=300)
+    result = build(out)
     assert result.returncode == 0, result.stderr
     return out / "uvms_rac.ssp"
 

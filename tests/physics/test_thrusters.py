@@ -20,6 +20,7 @@ from uvms.robot import ROBOTS_DIR, RobotFileError, robot_from_dict
 from uvms.thrusters import ThrusterSet, allocation_matrix
 
 from tests.control.closed_loop import initial_state, simulate
+from tests.fmus.conftest import build
 
 ROOT = Path(__file__).resolve().parents[2]
 rng = np.random.default_rng(11)
@@ -236,9 +237,7 @@ def test_tight_limits_saturate_without_exceeding_and_the_error_grows():
 @pytest.fixture(scope="module")
 def thruster_fmus(tmp_path_factory):
     out = tmp_path_factory.mktemp("thrusters")
-    result = subprocess.run([sys.executable, "-m", "cosim.build", "--robot",
-                             str(ROBOTS_DIR / "paper_thrusters_tight.toml"), "--out", str(out)],
-                            cwd=ROOT, capture_output=True, text=True, timeout=300)
+    result = build(out, "--robot", str(ROBOTS_DIR / "paper_thrusters_tight.toml"))
     assert result.returncode == 0, result.stderr
     return {"plant": out / "uvms_plant.fmu", "controller": out / "rac_controller.fmu", "ssp": out / "uvms_rac.ssp"}
 
