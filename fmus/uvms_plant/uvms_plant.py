@@ -190,10 +190,10 @@ class UvmsPlant(Fmi2Slave):
     _get_fmu_state, _set_fmu_state, _fmu_state_to_bytes, _fmu_state_from_bytes = fmu_state_hooks()
 
     def _advance_with_thrusters(self, step_size):
-        commands = self.direct_commands
-        if commands is not None and not np.isfinite(commands).all():
+        # every input must be finite, also the one the command mode leaves unused
+        if not np.isfinite(self.interface["thruster.command"]).all():
             self.interface.require_finite("thruster.command")
-        self.thrusters.advance(self.integrator, self.y, self.u, step_size, commands)
+        self.thrusters.advance(self.integrator, self.y, self.u, step_size, self.direct_commands)
 
     def _hidden_state(self):
         # the inputs u and the parameters the model was built from are variables, saved anyway

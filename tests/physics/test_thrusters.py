@@ -254,22 +254,40 @@ def test_thruster_plant_passes_the_compliance_suite(thruster_fmus, direct):
     assert {o.check for o in outcomes if o.status == "pass"} >= {"state-get-set", "state-serialize", "reset"}
 
 
-def test_direct_commands_drive_the_thrusters_and_the_wrench_input_is_ignored(thruster_fmus, tmp_path):
+def thruster_plant(thruster_fmus, tmp_path, direct):
+    """An initialised instance of the thruster plant FMU and its value references."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     unzip = extract(thruster_fmus["plant"], unzipdir=tmp_path / "plant")
     md = read_model_description(unzip)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    robot = uvms.load_robot("paper_thrusters_tight")
-    tau, limit = robot.thrusters[0].time_constant, robot.thrusters[0].forward_limit
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="direct")
-    fmu.instantiate()
+    fmu.instantiate(loggingOn=True)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    fmu.setBoolean([vr["thrusters.direct"]], [True])
+    fmu.setBoolean([vr["thrusters.direct"]], [direct])
     fmu.exitInitializationMode()
+    return fmu, vr
+
+
+@pytest.mark.parametrize("direct", [False, True])
+def test_a_non_finite_thrust_command_is_refused_by_name(thruster_fmus, tmp_path, capfd, direct):
+    from fmpy.fmi1 import FMICallException
+
+    fmu, vr = thruster_plant(thruster_fmus, tmp_path, direct)
+    fmu.setReal([vr["thruster.command[3]"]], [math.nan])
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 0.01)
+    assert "thruster.command[3] = nan is not finite" in capfd.readouterr().out
+    fmu.freeInstance()
+
+
+def test_direct_commands_drive_the_thrusters_and_the_wrench_input_is_ignored(thruster_fmus, tmp_path):
+    robot = uvms.load_robot("paper_thrusters_tight")
+    tau, limit = robot.thrusters[0].time_constant, robot.thrusters[0].forward_limit
+    fmu, vr = thruster_plant(thruster_fmus, tmp_path, True)
     commands = [0.1, -0.1, 0.2, -0.2, 5.0, -5.0, 0.0, 0.05]       # two beyond the limits
     fmu.setReal([vr[f"thruster.command[{i}]"] for i in range(1, 9)], commands)
     fmu.setReal([vr["base.force[1]"], vr["base.torque[3]"]], [50.0, 50.0])
