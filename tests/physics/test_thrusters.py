@@ -2,6 +2,7 @@
 plant with thrusters, directly and as an FMU."""
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
 import re
@@ -304,18 +305,37 @@ def test_direct_commands_drive_the_thrusters_and_the_wrench_input_is_ignored(thr
     fmu.freeInstance()
 
 
-def test_both_thruster_robots_run_through_the_master(thruster_fmus, tmp_path):
-    """python -m cosim.run on the tight robot: completes, saturation visible in results.csv."""
-    result = subprocess.run([sys.executable, "-m", "cosim.run", str(thruster_fmus["ssp"]), "--out",
-                             str(tmp_path / "run"), "--no-plots", "--quiet"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=600)
+def master_run(ssp, out, *options):
+    """python -m cosim.run on an SSP: its results.csv rows."""
+    result = subprocess.run([sys.executable, "-m", "cosim.run", str(ssp), "--out", str(out), "--no-plots",
+                             "--quiet", *options], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
-    import csv
-    with open(tmp_path / "run" / "results.csv") as handle:
-        rows = list(csv.DictReader(handle))
+    with open(out / "results.csv") as handle:
+        return list(csv.DictReader(handle))
+
+
+def thrust_columns(rows, count):
+    return np.array([[float(r[f"thruster.thrust[{i}]"]) for i in range(1, count + 1)] for r in rows])
+
+
+def test_the_tight_robot_runs_through_the_master_and_saturates(thruster_fmus, tmp_path):
+    """Saturation visible in results.csv, no thrust beyond its limit."""
+    rows = master_run(thruster_fmus["ssp"], tmp_path / "run")
     robot = uvms.load_robot("paper_thrusters_tight")
-    thrust = np.array([[float(r[f"thruster.thrust[{i}]"]) for i in range(1, 9)] for r in rows])
+    thrust = thrust_columns(rows, len(robot.thrusters))
     scale = np.array([float(r["thrusters.scale"]) for r in rows])
     assert np.all(thrust <= robot.thrusters[0].forward_limit)
     assert np.all(-thrust <= robot.thrusters[0].reverse_limit)
     assert (scale < 1.0).sum() > 100
+
+
+def test_the_sized_robot_runs_through_the_master_within_its_limits(tmp_path):
+    result = build(tmp_path / "build", "--robot", str(ROBOTS_DIR / "paper_thrusters.toml"))
+    assert result.returncode == 0, result.stderr
+    rows = master_run(tmp_path / "build" / "uvms_rac.ssp", tmp_path / "run", "--stop-time", "4")
+    robot = uvms.load_robot("paper_thrusters")
+    thrust = thrust_columns(rows, len(robot.thrusters))
+    assert np.all([float(r["thrusters.scale"]) == 1.0 for r in rows])
+    assert 0.1 < np.abs(thrust).max() < 0.6 * robot.thrusters[0].forward_limit
+    tips = [n for n in rows[0] if n.startswith("error.arm_") and "tip.position" in n]
+    assert max(abs(float(r[n])) for r in rows for n in tips) < 1e-4
