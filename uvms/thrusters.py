@@ -18,8 +18,6 @@ allocation matrix B (6×k) has these columns, so the thrusters' wrench in Σ_0 i
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .rotations import matrix_from_quaternion
@@ -74,15 +72,13 @@ class ThrusterSet:
     applies, rotated with the base), `finish_step(h)` moves the thrust state to the step's end.
     """
 
-    def __init__(self, thrusters, limit_scale: float = 1.0):
+    def __init__(self, thrusters):
         if not thrusters:
             raise ValueError("a thruster set needs at least one thruster")
-        if not (limit_scale > 0.0 and math.isfinite(limit_scale)):
-            raise ValueError(f"thruster limit scale = {limit_scale!r} must be finite and > 0")
         self.count = k = len(thrusters)
         self.B = allocation_matrix(thrusters)
-        self.forward = limit_scale * np.array([t.forward_limit for t in thrusters], dtype=float)
-        self.reverse = limit_scale * np.array([t.reverse_limit for t in thrusters], dtype=float)
+        self.forward = np.array([t.forward_limit for t in thrusters], dtype=float)
+        self.reverse = np.array([t.reverse_limit for t in thrusters], dtype=float)
         self.time_constant = np.array([t.time_constant for t in thrusters], dtype=float)
         capacity = np.minimum(self.forward, self.reverse)
         weight = capacity ** 2 if np.isfinite(capacity).all() else np.ones(k)
@@ -98,15 +94,9 @@ class ThrusterSet:
         self._wrench = np.zeros(6)
         self._joint_input = None             # u with its base part zero: the thrusters replace it
 
-    def reset(self) -> None:
-        self.thrust[:] = 0.0
-        self.command[:] = 0.0
-        self.scale = 1.0
-
     def limited_scale(self, thrust) -> float:
         """The largest s ≤ 1 with every s·thrust_i within its limits."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(thrust > 0.0, thrust / self.forward, -thrust / self.reverse)
+        ratio = np.where(thrust > 0.0, thrust / self.forward, -thrust / self.reverse)   # limits > 0
         largest = float(np.max(ratio))
         return 1.0 if largest <= 1.0 else 1.0 / largest
 
