@@ -1,12 +1,13 @@
 """The figures and tables of docs/control.md on thrusters and the free-floating mode.
 
     python docs/figures/thrusters_and_free_floating.py [PART ...]   (~2 min; PART: tight, sweeps,
-                                                                    free-floating; default all)
+                                                                    limiting, free-floating; default all)
 
 1. The tight-limit robot through both FMUs (`python -m cosim.build`, `python -m cosim.run`):
    thrusts against their limits from results.csv → thrusters_tight.png.
 2. Direct Python loops (tests/control/closed_loop.py) of the paper scenario: tracking errors
    against the thrust limit and against the thrusters' time constant → thrust_limit_sweep.png;
+   direction-keeping scaling against per-thruster clipping (docs/physics.md);
    free-floating beside base-controlled, in water and in vacuum → free_floating.png.
 Tables are printed in the Markdown of docs/control.md.
 """
@@ -46,11 +47,20 @@ def errors(run):
             "att. max [°]": math.degrees(np.abs(run.e_x[:, attitude]).max())}
 
 
-def loop(robot, environment=None, mode="base-controlled"):
+class ClippingThrusters(ThrusterSet):
+    """The alternative not taken: each allocated thrust clipped on its own (for comparison)."""
+
+    def command_from_wrench(self, wrench_base):
+        np.matmul(self.allocation, wrench_base, out=self.command)
+        self.scale = self.limited_scale(self.command)
+        return np.clip(self.command, -self.reverse, self.forward, out=self.command)
+
+
+def loop(robot, environment=None, mode="base-controlled", limiter=ThrusterSet):
     environment = environment or {}
     plant = uvms.Model(robot, uvms.Environment(**environment))
     rac = Rac(uvms.Model(robot, uvms.Environment(**environment)), 0.01, 0.4, 0.2, mode=mode)
-    thrusters = ThrusterSet(robot.thrusters) if robot.thrusters else None
+    thrusters = limiter(robot.thrusters) if robot.thrusters else None
     log = {"thrust": [], "scale": [], "y": []}
 
     def record(k, y):
@@ -159,6 +169,20 @@ def limit_and_lag_sweeps():
     plt.close(fig)
 
 
+def scaling_against_clipping():
+    sized = uvms.load_robot("paper_thrusters")
+    rows = []
+    for limit in (0.4, 0.35, 0.3):
+        robot = with_thrusters(sized, forward_limit=limit, reverse_limit=0.8 * limit, time_constant=0.0)
+        for limiter, name in ((ThrusterSet, "scaling"), (ClippingThrusters, "clipping")):
+            run, _ = loop(robot, limiter=limiter)
+            row = errors(run)
+            row["max commanded base wrench"] = float(np.abs(run.u[:, :6]).max())
+            rows.append((f"{limit:g} N, {name}", row))
+    print("\ndirection-keeping scaling against per-thruster clipping (τ = 0):\n")
+    print(table(rows, "forward limit, limiting"))
+
+
 def free_floating_beside_base_controlled():
     robot = uvms.load_robot("paper")
     rows, traces = [], {}
@@ -201,7 +225,7 @@ def free_floating_beside_base_controlled():
 
 
 PARTS = {"tight": tight_run_through_the_fmus, "sweeps": limit_and_lag_sweeps,
-         "free-floating": free_floating_beside_base_controlled}
+         "limiting": scaling_against_clipping, "free-floating": free_floating_beside_base_controlled}
 
 if __name__ == "__main__":
     unknown = [p for p in sys.argv[1:] if p not in PARTS]
