@@ -18,7 +18,7 @@ The equations, with the paper's numbers (formulation.md §5 is the reading used 
 S_0e = blockdiag{E3, S(ψ0), per arm E (positions) / S(ψ_e) restricted to σ (angles)}, S of (10).
 ν_d(k+1) is formed at sample k with S_0e(k): the attitude at k+1 is not yet known.
 
-Free-floating mode (formulation §6): the base is not actuated. The top block row of W becomes
+Free-floating mode: the base is not actuated. The top block row of W becomes
 the momentum rows [C D] of (8), so ν = [s; χ̇e] with s = [η; μ] (added mass included, μ about
 the origin of Σ_I), and those rows of (14) say how s must change: by the nominal model's
 unforced momentum rate ṡ_ext (gravity, buoyancy, drag) over the sample, with no reference and

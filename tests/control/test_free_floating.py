@@ -1,4 +1,4 @@
-"""The free-floating mode of the RAC law (formulation §6): the arms move the tips while the
+"""The free-floating mode of the RAC law: the arms move the tips while the
 unactuated base floats; the momentum rows [C D] of (8) replace the base rows of W."""
 from __future__ import annotations
 
