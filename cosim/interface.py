@@ -1,7 +1,12 @@
-"""The FMU interface contract of /work/shared/design/interface.md, as data and as a check.
+"""The FMU interface contract of docs/interface.md, as data and as a check.
 
 The contract is parametrised by the joint counts of the two arms, so one table serves every
 robot; `joint_counts` reads them back from a model description or a list of names.
+
+What a replacement of either half must declare (`required_variables`) is the signals of its
+role and nothing else: a third-party FMU has its own parameters and diagnostics. What the master
+uses when present (`optional_variables`, the diagnostic families of `OPTIONAL_FAMILIES`) is
+checked only where it exists: a variable of that name must then mean what ours does.
 """
 
 import re
@@ -55,6 +60,12 @@ def coupling_signals(n_R, n_L):
     return sensor_signals(n_R, n_L) + actuator_signals(n_R, n_L)
 
 
+def robot_name(description):
+    """The robot our plant FMUs name in their description (`…, robot NAME: …`), else None."""
+    found = re.search(r"\brobot ([\w.-]+):", description or "")
+    return found.group(1) if found else None
+
+
 def joint_counts(names):
     """(n_R, n_L) from the joint-angle names `arm_R.q[i]`, `arm_L.q[i]` among `names`."""
     counts = []
@@ -65,35 +76,27 @@ def joint_counts(names):
     return tuple(counts)
 
 
-# What each role must declare, beyond the coupling signals: (name, causality, unit).
-_CONTROLLER_PARAMETERS = [("T", "parameter", "s")]
-
-
 def required_variables(role, n_R, n_L):
-    """[(name, causality, unit)] an FMU in `role` ("plant" or "controller") must declare."""
-    required = []
-    for signal in coupling_signals(n_R, n_L):
-        causality = "output" if signal.source == role else "input"
-        required.append((signal.name, causality, signal.unit))
+    """[(name, causality, unit)] an FMU in `role` ("plant" or "controller") must declare: the
+    signals connected to the other half."""
+    return [(signal.name, "output" if signal.source == role else "input", signal.unit)
+            for signal in coupling_signals(n_R, n_L)]
+
+
+def optional_variables(role, n_R, n_L):
+    """[(name, causality, unit)] the master uses when an FMU in `role` has them: the plant's
+    end-tip poses (tracking errors, figures), the controller's sampling period T (the check
+    that the step does not skip samples)."""
     if role == "plant":
-        required += [(s.name, "output", s.unit) for s in tip_signals()]
-    else:
-        required += _CONTROLLER_PARAMETERS
-    return required
+        return [(s.name, "output", s.unit) for s in tip_signals()]
+    return [("T", "parameter", "s")]
 
 
-def interface_problems(model_description, role, n_R, n_L):
-    """Every way `model_description` (FMPy's) breaks the contract for `role`, one string each."""
+def _variable_problems(variables, expected):
     problems = []
-    if model_description.fmiVersion != "2.0":
-        problems.append(f"FMI version is {model_description.fmiVersion}, expected 2.0")
-    if model_description.coSimulation is None:
-        problems.append("no CoSimulation interface")
-    variables = {v.name: v for v in model_description.modelVariables}
-    for name, causality, unit in required_variables(role, n_R, n_L):
+    for name, causality, unit in expected:
         v = variables.get(name)
         if v is None:
-            problems.append(f"missing {causality} {name} [{unit}]")
             continue
         if v.type != "Real":
             problems.append(f"{name}: type {v.type}, expected Real")
@@ -102,3 +105,28 @@ def interface_problems(model_description, role, n_R, n_L):
         if v.unit != unit:
             problems.append(f"{name}: unit {v.unit or 'none'}, expected {unit}")
     return problems
+
+
+def interface_report(model_description, role, n_R, n_L):
+    """(required problems, optional problems, optional variables absent) of
+    `model_description` (FMPy's) for `role`, one string per problem or name."""
+    required_problems = []
+    if model_description.fmiVersion != "2.0":
+        required_problems.append(f"FMI version is {model_description.fmiVersion}, expected 2.0")
+    if model_description.coSimulation is None:
+        required_problems.append("no CoSimulation interface")
+    variables = {v.name: v for v in model_description.modelVariables}
+    required = required_variables(role, n_R, n_L)
+    required_problems += [f"missing {causality} {name} [{unit}]" for name, causality, unit in required
+                          if name not in variables]
+    required_problems += _variable_problems(variables, required)
+    optional = optional_variables(role, n_R, n_L)
+    absent = [name for name, _, _ in optional if name not in variables]
+    return required_problems, _variable_problems(variables, optional), absent
+
+
+def interface_problems(model_description, role, n_R, n_L):
+    """Every way `model_description` breaks the contract for `role`: a required variable
+    missing or mismatched, or an optional one present but mismatched; one string each."""
+    required_problems, optional_problems, _ = interface_report(model_description, role, n_R, n_L)
+    return required_problems + optional_problems

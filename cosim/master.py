@@ -7,7 +7,10 @@ at communication point t_k, row 0 after initialisation):
 - Initialisation, as libcosim's fixed-step algorithm does it: parameters are set in the
   instantiated state, then in initialisation mode the outputs are read and copied to the
   connected inputs twice (once per component), then initialisation mode is left and the
-  outputs are read and copied once more.
+  outputs are read and copied once more. One addition: the plant leaves initialisation mode
+  first, and its outputs are copied before the controller leaves, so that a controller which
+  computes its initial outputs (the reference at the start, row 0) then sees the initial state
+  even from a plant that computes its outputs only on leaving initialisation.
 - `jacobi`: both FMUs step over [t_k, t_k+h] with the inputs copied after the previous
   communication point, then all outputs are read and copied. This is libcosim's fixed-step
   algorithm exactly. The plant over [t_k, t_k+h] sees the controller's output of row k:
@@ -17,12 +20,20 @@ at communication point t_k, row 0 after initialisation):
   computed from the sample at t_k.
 
 In both, the controller's step at t_k sees the plant's outputs of row k.
+
+Rows go to a sink as the run goes (`MemorySink` by default, `results.CsvSink` for files), in
+blocks, so memory stays bounded however long the run; `record_every` keeps every N-th row (and
+the last). A run ends `completed`, `failed` (an FMU refused a call), `diverged` (a value not
+finite) or `interrupted` (Ctrl-C); the rows before the end are kept in every case.
 """
 
 import ctypes
 import hashlib
+import math
 import re
+import signal
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,18 +47,21 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.logging import addLoggerProxy
 
 from .errors import CosimError
-from .interface import interface_problems, joint_counts
+from .interface import interface_problems, joint_counts, optional_variables, robot_name
+from .results import MemorySink, RunMetrics
 from .ssd import read_system_structure
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 ROLES = ("controller", "plant")      # also the Gauss–Seidel order
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+BLOCK_ROWS = 512        # rows handed to the sink at once
 
 
 @dataclass
 class Result:
     """What `simulate` returns: the recorded signals, as FMPy's structured arrays (field
-    "time" first, then FMI names), and how the run went."""
+    "time" first, then FMI names), and how the run went. `signals` is what the sink kept:
+    every recorded row with the default `MemorySink`, a decimated copy with `CsvSink`."""
     signals: np.ndarray
     units: dict                     # column name -> unit
     coupling: str
@@ -60,9 +74,18 @@ class Result:
     wall_time: float
     error: str | None = None        # set when the run stopped early
     log: list = field(default_factory=list)   # (component, status, message) of every FMU message
+    status: str = "completed"       # completed | failed | diverged | interrupted
+    end_time: float | None = None   # time of the last complete row
+    rows: int = 0                   # rows recorded
+    metrics: dict | None = None     # results.RunMetrics.report() of every recorded row
+    notices: list = field(default_factory=list)   # what the master left out, one line each
+    parameters: dict = field(default_factory=dict)  # component -> {parameter: value the run used}
+    robot: str | None = None        # the robot the plant FMU names in its description, if any
 
     @property
     def simulated_time(self):
+        if self.end_time is not None:
+            return float(self.end_time - self.start_time)
         return float(self.signals["time"][-1] - self.start_time) if len(self.signals) else 0.0
 
 
@@ -76,7 +99,7 @@ def sha256(path):
 
 def simulate(ssp, *, plant=None, controller=None, stop_time=None, step_size=None,
              coupling="gauss-seidel", parameter_set=None, parameters=None, progress=None,
-             on_log=None):
+             on_log=None, on_notice=None, sink=None, record_every=1):
     """Run the system `ssp` (.ssp archive, SSD directory or .ssd file).
 
     plant, controller  FMU files replacing the components' sources
@@ -87,43 +110,133 @@ def simulate(ssp, *, plant=None, controller=None, stop_time=None, step_size=None
     parameters         {"component.variable": value} applied after the parameter set
     progress           called as progress(fraction done) now and then during the run
     on_log             called as on_log(component, status, message) for every FMU message
+    on_notice          called as on_notice(line) for what the master leaves out of a
+                       replacement lacking optional variables (also in `Result.notices`)
+    sink               where rows go as the run goes: open(names, units, rows), write(block),
+                       close(); default a `MemorySink`, whose rows become `Result.signals`
+    record_every       record every N-th communication point (and the last)
 
     Raises CosimError for everything found before the run starts; a failure during the run
-    returns the rows recorded so far with `Result.error` set.
+    returns the rows recorded so far with `Result.error` and `Result.status` set.
     """
     if coupling not in COUPLINGS:
         raise CosimError(f"unknown coupling {coupling!r}: choose one of {', '.join(COUPLINGS)}")
+    if not (isinstance(record_every, int) and record_every >= 1):
+        raise CosimError(f"record every = {record_every!r} must be a whole number >= 1")
+    notices = []
+
+    def notice(line):
+        notices.append(line)
+        if on_notice:
+            on_notice(line)
+
     with tempfile.TemporaryDirectory(prefix="cosim-") as workdir:
         system = read_system_structure(ssp, Path(workdir) / "ssp")
         sources, shown = _sources(system, plant=plant, controller=controller)
         start = system.start_time
-        stop = system.stop_time if stop_time is None else stop_time
-        h = system.step_size if step_size is None else step_size
+        stop = system.stop_time if stop_time is None else _number("stop time", stop_time, "s")
+        h = system.step_size if step_size is None else _number("step", step_size, "s")
         if stop is None:
-            raise CosimError(f"{system.path}: no stopTime in DefaultExperiment: give a stop time")
+            raise CosimError(f"{system.shown}: no stopTime in DefaultExperiment: give a stop time")
         if h is None:
-            raise CosimError(f"{system.path}: no osp:FixedStepAlgorithm baseStepSize in DefaultExperiment: give a step size")
-        if not h > 0 or not stop > start:
-            raise CosimError(f"the step ({h} s) must be positive and the stop time ({stop} s) after the start ({start} s)")
+            raise CosimError(f"{system.shown}: no osp:FixedStepAlgorithm baseStepSize in DefaultExperiment: give a step size")
+        if not h > 0:
+            raise CosimError(f"step = {h:g} s must be > 0")
+        if not stop > start:
+            raise CosimError(f"stop time = {stop:g} s must be after the start time {start:g} s")
         descriptions = {name: _model_description(name, sources[name], shown[name]) for name in ROLES}
+        _check_joint_counts(system, descriptions, shown)
         _check_interface(system, descriptions, shown)
-        values = _parameter_values(system, descriptions, parameter_set, parameters or {})
+        _notice_optional(system, descriptions, shown, notice)
+        values = _parameter_values(system, descriptions, parameter_set, parameters or {}, notice)
         period = _check_sampling_period(descriptions["controller"], values["controller"], h)
         n_steps = int(round((stop - start) / h))
         if abs(n_steps * h - (stop - start)) > 1e-9 * h:
-            raise CosimError(f"the run from {start} s to {stop} s is not a whole number of {h} s steps")
+            raise CosimError(f"the run from {start:g} s to {stop:g} s is not a whole number of {h:g} s steps")
         loop = _Loop(system, descriptions, sources, shown, Path(workdir), values, on_log)
+        sink = MemorySink() if sink is None else sink
         wall = time.perf_counter()
         try:
-            rows, error = loop.run(start, h, n_steps, coupling, progress)
+            outcome = loop.run(start, h, n_steps, coupling, progress, sink, record_every)
         finally:
             loop.free()
-        signals = loop.buffer[:rows].copy().view(loop.dtype).reshape(-1)
-        return Result(signals=signals, units=loop.units, coupling=coupling, step_size=h,
-                      start_time=start, stop_time=stop, parameter_set=parameter_set or _first_set(system),
+        return Result(signals=getattr(sink, "signals", None), units=loop.units, coupling=coupling,
+                      step_size=h, start_time=start, stop_time=stop,
+                      parameter_set=parameter_set or _first_set(system),
                       components={n: {"file": str(shown[n]), "sha256": sha256(sources[n])} for n in ROLES},
-                      sampling_period=period, wall_time=time.perf_counter() - wall, error=error,
-                      log=loop.log)
+                      sampling_period=period, wall_time=time.perf_counter() - wall, error=outcome.error,
+                      log=loop.log, status=outcome.status, end_time=outcome.end_time, rows=outcome.rows,
+                      metrics=outcome.metrics, notices=notices,
+                      parameters={n: _parameters_used(descriptions[n], values[n]) for n in ROLES},
+                      robot=robot_name(descriptions["plant"].description))
+
+
+def _parameters_used(md, values):
+    """{name: value} of every parameter: the start value unless the run set another."""
+    used = {}
+    for v in md.modelVariables:
+        if v.causality != "parameter":
+            continue
+        value = values.get(v.name, v.start)
+        if v.type == "Real" and value is not None:
+            value = float(value)
+        used[v.name] = value
+    return used
+
+
+def _number(quantity, value, unit):
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as e:
+        raise CosimError(f"{quantity} = {value!r} is not a number") from e
+    if not math.isfinite(number):
+        raise CosimError(f"{quantity} = {number} {unit} must be finite")
+    return number
+
+
+def _counts_text(counts):
+    n_R, n_L = counts
+    return f"{n_R} joints per arm" if n_R == n_L else f"{n_R} joints in arm R and {n_L} in arm L"
+
+
+def _check_joint_counts(system, descriptions, shown):
+    """The two halves and the SSD must be made for one robot: an arm's extra joints would be
+    left unconnected (and the loop would 'complete' with wrong results, or diverge)."""
+    plant = joint_counts([v.name for v in descriptions["plant"].modelVariables])
+    controller = joint_counts([v.name for v in descriptions["controller"].modelVariables])
+    ssd = joint_counts(list(system.components["plant"].connectors))
+    if plant != controller:
+        raise CosimError(f"plant has {_counts_text(plant)}, controller {_counts_text(controller)}: they are "
+                         f"made for different robots (plant {shown['plant']}, controller {shown['controller']})")
+    if plant != ssd:
+        raise CosimError(f"both FMUs have {_counts_text(plant)}, the system {system.shown} connects "
+                         f"{_counts_text(ssd)}: use the SSP built for their robot "
+                         f"(python -m cosim.build --robot FILE --out DIR)")
+
+
+def _notice_optional(system, descriptions, shown, notice):
+    """One line per component on what the master does without the optional variables it lacks."""
+    n_R, n_L = joint_counts(list(system.components["plant"].connectors))
+    consequences = {"plant": "no end-tip tracking errors, no end-tip curves",
+                    "controller": "the step is not checked against a sampling period"}
+    for name in ROLES:
+        names = {v.name for v in descriptions[name].modelVariables}
+        absent = [v for v, _, _ in optional_variables(name, n_R, n_L) if v not in names]
+        missing = []
+        if absent:
+            missing.append(f"{_compress(absent)} ({consequences[name]})")
+        if name == "controller" and not any(n.startswith("ref.") for n in names):
+            missing.append("ref.* (no tracking errors, no reference curves)")
+        if missing:
+            notice(f"{name} {shown[name]} lacks the optional {' and '.join(missing)}")
+
+
+def _compress(names):
+    """'a[1..3], b' for ['a[1]', 'a[2]', 'a[3]', 'b']."""
+    groups = {}
+    for n in names:
+        groups.setdefault(n.split("[")[0], []).append(n)
+    return ", ".join(f"{stem}[…]" if len(members) > 1 else members[0] for stem, members in groups.items())
 
 
 def _first_set(system):
@@ -134,7 +247,7 @@ def _first_set(system):
 def _sources(system, *, plant, controller):
     names = sorted(system.components)
     if names != sorted(ROLES):
-        raise CosimError(f"{system.path}: the system must have exactly the components plant and controller, "
+        raise CosimError(f"{system.shown}: the system must have exactly the components plant and controller, "
                          f"not {', '.join(names)}")
     sources, shown = {}, {}
     for name, replacement in (("plant", plant), ("controller", controller)):
@@ -163,10 +276,13 @@ def _check_interface(system, descriptions, sources):
         md = descriptions[name]
         problems = interface_problems(md, name, n_R, n_L)
         variables = {v.name: v for v in md.modelVariables}
+        connected = {end[1] for c in system.connections for end in (c.start, c.end) if end[0] == name}
         for connector in system.components[name].connectors.values():
             v = variables.get(connector.name)
             if v is None:
-                problems.append(f"no variable for the SSD connector {connector.name}")
+                # an unconnected connector (the end-tip poses) is the SSD's offer, not a demand
+                if connector.name in connected:
+                    problems.append(f"no variable for the SSD connector {connector.name}")
             elif (v.causality, v.type, v.unit) != (connector.kind, connector.type, connector.unit):
                 problems.append(f"{connector.name}: {v.causality} {v.type} [{v.unit}] in the FMU, "
                                 f"{connector.kind} {connector.type} [{connector.unit}] in the SSD")
@@ -179,10 +295,13 @@ def _check_interface(system, descriptions, sources):
         raise CosimError("\n".join(reports))
 
 
-def _parse_value(type_, text, where):
+def _parse_value(type_, text, where, quantity):
     try:
         if type_ == "Real":
-            return float(text)
+            value = float(text)
+            if not math.isfinite(value):
+                raise CosimError(f"{quantity} = {value} must be finite ({where})")
+            return value
         if type_ in ("Integer", "Enumeration"):
             return int(text)
         if type_ == "Boolean":
@@ -192,11 +311,12 @@ def _parse_value(type_, text, where):
         raise CosimError(f"{where}: {text!r} is not a {type_} value") from e
 
 
-def _parameter_values(system, descriptions, parameter_set, overrides):
-    """{component: {variable: value}}: the chosen parameter set, then the overrides."""
+def _parameter_values(system, descriptions, parameter_set, overrides, notice):
+    """{component: {variable: value}}: the chosen parameter set, then the overrides. Bindings of
+    variables a (third-party) FMU lacks are skipped with a notice; overrides must exist."""
     if parameter_set is not None and not any(parameter_set in c.parameter_sets for c in system.components.values()):
         available = sorted({s for c in system.components.values() for s in c.parameter_sets})
-        raise CosimError(f"{system.path}: no parameter set {parameter_set!r} (available: {', '.join(available) or 'none'})")
+        raise CosimError(f"{system.shown}: no parameter set {parameter_set!r} (available: {', '.join(available) or 'none'})")
     values = {}
     for name, component in system.components.items():
         variables = {v.name: v for v in descriptions[name].modelVariables}
@@ -204,21 +324,28 @@ def _parameter_values(system, descriptions, parameter_set, overrides):
         if component.parameter_sets:
             set_name = parameter_set or next(iter(component.parameter_sets))
             if set_name not in component.parameter_sets:
-                raise CosimError(f"{system.path}: component {name} has no parameter set {set_name!r} "
+                raise CosimError(f"{system.shown}: component {name} has no parameter set {set_name!r} "
                                  f"(it has {', '.join(component.parameter_sets)})")
-            for variable, (type_, text) in component.parameter_sets[set_name].items():
+            bindings = component.parameter_sets[set_name]
+            skipped = [variable for variable in bindings if variable not in variables]
+            if skipped:
+                notice(f"parameter set {set_name}: {len(skipped)} of {len(bindings)} bindings skipped, the {name} "
+                       f"has no such variables: {_compress(skipped)}")
+            for variable, (type_, text) in bindings.items():
+                if variable in skipped:
+                    continue
                 where = f"parameter set {set_name}: {name}.{variable}"
                 v = _settable(variables, variable, where)
                 if v.type != type_:
                     raise CosimError(f"{where}: the set gives a {type_}, the FMU declares a {v.type}")
-                chosen[variable] = _parse_value(type_, text, where)
+                chosen[variable] = _parse_value(type_, text, where, f"{name}.{variable}")
         values[name] = chosen
     for key, value in overrides.items():
         component, _, variable = key.partition(".")
         if component not in system.components:
             raise CosimError(f"--set {key}: unknown component {component!r} (components: {', '.join(system.components)})")
         v = _settable({v.name: v for v in descriptions[component].modelVariables}, variable, f"--set {key}")
-        values[component][variable] = _parse_value(v.type, value, f"--set {key}")
+        values[component][variable] = _parse_value(v.type, value, f"--set {key}", key)
     return values
 
 
@@ -232,8 +359,13 @@ def _settable(variables, name, where):
 
 
 def _check_sampling_period(md, values, h):
-    start = next(v.start for v in md.modelVariables if v.name == "T")
-    period = float(values.get("T", start))
+    """The controller's T, where it has one: > 0, and a whole multiple of the step."""
+    declared = [v for v in md.modelVariables if v.name == "T"]
+    if not declared:
+        return None
+    period = float(values.get("T", declared[0].start))
+    if not period > 0:
+        raise CosimError(f"controller.T = {period:g} must be > 0")
     if h > period * (1 + 1e-12):
         raise CosimError(f"the step {h:g} s is larger than the controller's sampling period "
                          f"controller.T = {period:g} s: the controller would miss samples")
@@ -283,6 +415,42 @@ class _LogHandlers:
 
 _log_handlers = _LogHandlers()
 _LOGGER = fmi2CallbackLoggerTYPE(_log_handlers)
+
+
+@dataclass
+class _Outcome:
+    status: str
+    error: str | None
+    end_time: float | None
+    rows: int
+    metrics: dict
+
+
+class _Diverged(Exception):
+    def __init__(self, t, names):
+        super().__init__(t, names)
+        self.t, self.names = t, names
+
+
+class _Interruptible:
+    """Ctrl-C (SIGINT) sets a flag the loop reads between steps, so no FMU is interrupted inside
+    a call and the run ends as `interrupted` with its rows. Only the main thread can catch
+    signals; elsewhere (a worker thread) Ctrl-C is left to whoever owns it."""
+
+    def __enter__(self):
+        self.requested = False
+        self.previous = None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._request)
+        return self
+
+    def _request(self, signum, frame):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        return False
 
 
 class _CallFailed(Exception):
@@ -408,47 +576,100 @@ class _Loop:
         for slave in self.slaves.values():
             slave.take_inputs(row)
 
-    def run(self, start, h, n_steps, coupling, progress):
-        """Fill `buffer` row by row; return (rows filled, error message or None)."""
-        self.buffer = np.full((n_steps + 1, self.n_columns), np.nan)
-        self.buffer[:, 0] = start + h * np.arange(n_steps + 1)
-        stop = start + n_steps * h
-        row, k = self.buffer[0], None
+    def run(self, start, h, n_steps, coupling, progress, sink, record_every):
+        """Step the loop, handing rows to `sink` in blocks; return how it ended."""
+        names = list(self.dtype.names)
+        metrics = RunMetrics(names, self.units)
+        recorded = n_steps // record_every + 1 + (n_steps % record_every != 0)
+        sink.open(names, self.units, recorded)
+        block = np.empty((BLOCK_ROWS, self.n_columns))
+        filled = rows = 0
+        # `row` holds the last complete communication point, `fill` the one being computed
+        row, fill = np.full(self.n_columns, np.nan), np.full(self.n_columns, np.nan)
+        row[0] = start
+
+        def record(values):
+            nonlocal filled, rows
+            block[filled] = values
+            filled, rows = filled + 1, rows + 1
+            if filled == BLOCK_ROWS:
+                flush()
+
+        def flush():
+            nonlocal filled
+            if filled:
+                metrics.add(block[:filled])
+                sink.write(block[:filled])
+                filled = 0
+
         controller, plant = self.slaves["controller"], self.slaves["plant"]
-        try:
-            for slave in self.slaves.values():
-                slave.call(slave.fmu.setupExperiment, None, start, stop)
-                slave.call(slave.fmu.enterInitializationMode)
-            for _ in self.slaves:
+        k, last_recorded = None, None
+        status, error = "completed", None
+        with _Interruptible() as interrupt:
+            try:
+                for slave in self.slaves.values():
+                    slave.call(slave.fmu.setupExperiment, None, start, start + n_steps * h)
+                    slave.call(slave.fmu.enterInitializationMode)
+                for _ in self.slaves:
+                    self._exchange(row)
+                # the plant leaves initialisation first and its outputs are passed on before the
+                # controller leaves: a plant that computes its initial outputs only then still
+                # gives the controller the initial state to lay out its reference from
+                plant.call(plant.fmu.exitInitializationMode)
                 self._exchange(row)
-            for slave in self.slaves.values():
-                slave.call(slave.fmu.exitInitializationMode)
-            self._exchange(row)
-            for k in range(n_steps):
-                t = start + k * h
-                next_row = self.buffer[k + 1]
-                if coupling == "jacobi":
-                    controller.step(t, h)
-                    plant.step(t, h)
-                    self._exchange(next_row)
+                controller.call(controller.fmu.exitInitializationMode)
+                self._exchange(row)
+                if not np.isfinite(row).all():
+                    raise _Diverged(start, self._not_finite(row))
+                record(row)
+                last_recorded = 0
+                for k in range(n_steps):
+                    if interrupt.requested:
+                        status, error = "interrupted", f"interrupted by the user at t = {start + k * h:.6g} s"
+                        break
+                    t = start + k * h
+                    fill[0] = start + (k + 1) * h
+                    if coupling == "jacobi":
+                        controller.step(t, h)
+                        plant.step(t, h)
+                        self._exchange(fill)
+                    else:
+                        controller.step(t, h)
+                        controller.read(fill)
+                        plant.take_inputs(fill)
+                        plant.step(t, h)
+                        plant.read(fill)
+                        controller.take_inputs(fill)
+                    if not np.isfinite(fill).all():
+                        raise _Diverged(fill[0], self._not_finite(fill))
+                    row, fill = fill, row
+                    if (k + 1) % record_every == 0:
+                        record(row)
+                        last_recorded = k + 1
+                    if progress is not None and k % 64 == 0:
+                        progress((k + 1) / n_steps)
                 else:
-                    controller.step(t, h)
-                    controller.read(next_row)
-                    plant.take_inputs(next_row)
-                    plant.step(t, h)
-                    plant.read(next_row)
-                    controller.take_inputs(next_row)
-                row = next_row
-                if progress is not None and k % 64 == 0:
-                    progress((k + 1) / n_steps)
-            for slave in self.slaves.values():
-                slave.call(slave.fmu.terminate)
-            return n_steps + 1, None
-        except _CallFailed as e:
-            if k is None:
-                return 0, self._failure(e.component, f"initialisation ({e.function})", start)
-            # rows up to t_k are complete; the row being filled is dropped
-            return k + 1, self._failure(e.component, e.function, start + k * h)
+                    for slave in self.slaves.values():
+                        slave.call(slave.fmu.terminate)
+            except _CallFailed as e:
+                status = "failed"
+                error = (self._failure(e.component, f"initialisation ({e.function})", start) if k is None
+                         else self._failure(e.component, e.function, start + k * h))
+            except _Diverged as e:
+                status, error = "diverged", (f"state not finite at t = {e.t:.6g} s ({e.names}): the closed "
+                                             f"loop diverged")
+        # the last complete row is kept even where record_every would skip it
+        complete = 0 if k is None else k + (status == "completed")
+        if last_recorded is not None and last_recorded != complete:
+            record(row)
+        flush()
+        sink.close()
+        end_time = None if last_recorded is None else float(row[0])
+        return _Outcome(status, error, end_time, rows, metrics.report())
+
+    def _not_finite(self, values):
+        names = [n for n, x in zip(self.dtype.names, values) if not math.isfinite(x)]
+        return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
     def free(self):
         for slave in self.slaves.values():

@@ -5,21 +5,26 @@ Exit codes: 0 done, 1 the run or its set-up failed (one line on stderr says why)
 """
 
 import argparse
+import re
 import subprocess
 import sys
 import time
+import warnings
+import zipfile
 from pathlib import Path
 
 from .errors import CosimError
+from .interface import robot_name
 from .master import COUPLINGS, simulate
-from .results import OUTPUT_FILES, summary_table, write_results, write_summary
+from .results import OUTPUT_FILES, CsvSink, summary, summary_table, write_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SSP = ROOT / "build" / "uvms_rac.ssp"
 
 
 class ProgressBar:
-    """A bar on stderr that appears only once a run has taken longer than a second."""
+    """A bar on stderr (a terminal: never into a redirected log) that appears only once a run
+    has taken longer than a second."""
 
     def __init__(self, stream=sys.stderr, delay=1.0):
         self.stream, self.delay = stream, delay
@@ -59,10 +64,14 @@ def parser():
     p.add_argument("--parameter-set", help="parameter set bound in the SSD (default: the first, 'paper')")
     p.add_argument("--set", dest="overrides", action="append", type=_parse_set, default=[],
                    metavar="COMPONENT.VARIABLE=VALUE", help="set a parameter (repeatable)")
-    p.add_argument("--out", help="output directory (default results/<parameter set>)")
+    p.add_argument("--record-every", type=int, default=1, metavar="N",
+                   help="record every N-th communication point (and the last): smaller files for long runs")
+    p.add_argument("--out", help="output directory (default results/<robot>-<parameter set>-<coupling>)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--animate", action="store_true", help="also write motion.gif, the motion as in Fig. 3a")
+    p.add_argument("--log-errors", action="store_true", help="tracking errors of Fig. 3b as |error| on a log scale")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
-    p.add_argument("--debug", action="store_true", help="show FMU log messages and tracebacks")
+    p.add_argument("--debug", action="store_true", help="show FMU log messages, numpy warnings and tracebacks")
     return p
 
 
@@ -97,9 +106,42 @@ def _clear(out_dir):
         (out_dir / name).unlink(missing_ok=True)
 
 
+def default_out_dir(robot, parameter_set, coupling):
+    """results/<robot>-<parameter set>-<coupling>: runs of other robots, parameter sets or
+    couplings never overwrite each other."""
+    return ROOT / "results" / f"{robot}-{parameter_set}-{coupling}"
+
+
+def _robot_name(ssp, plant, controller):
+    """What names the robot in a default output directory: the robot our plant FMU names in its
+    description, else the plant FMU's file name; a swapped controller adds its file name. Read
+    cheaply and without checks, before the run (which does those)."""
+    description, fallback = None, Path(plant or ssp).stem
+    try:
+        if plant is not None:
+            with zipfile.ZipFile(plant) as fmu:
+                description = fmu.read("modelDescription.xml")
+        else:
+            with zipfile.ZipFile(ssp) as archive:
+                name = next(n for n in archive.namelist() if n.startswith("resources/") and "plant" in n
+                            and n.endswith(".fmu"))
+                fallback = Path(name).stem
+                with archive.open(name) as member, zipfile.ZipFile(member) as fmu:
+                    description = fmu.read("modelDescription.xml")
+    except (OSError, StopIteration, zipfile.BadZipFile, KeyError):
+        pass
+    found = re.search(rb'<fmiModelDescription[^>]*\sdescription="([^"]*)"', description or b"")
+    name = robot_name(found.group(1).decode("utf-8", "replace")) if found else None
+    return (name or fallback) + (f"+{Path(controller).stem}" if controller else "")
+
+
 def run(args):
     ssp = Path(args.ssp) if args.ssp else _build_default(args.quiet)
-    out_dir = Path(args.out) if args.out else ROOT / "results" / (args.parameter_set or "paper")
+    if args.out:
+        out_dir = Path(args.out)
+    else:
+        out_dir = default_out_dir(_robot_name(ssp, args.plant, args.controller),
+                                  args.parameter_set or "default", args.coupling)
     out_dir.mkdir(parents=True, exist_ok=True)
     _clear(out_dir)
     progress = None
@@ -108,23 +150,34 @@ def run(args):
         if args.debug or (status in ("Warning",) and not args.quiet):
             print(f"[{component}] {status}: {message}", file=sys.stderr)
 
-    try:
+    def on_notice(line):
         if not args.quiet:
+            print(f"note: {line}", file=sys.stderr)
+
+    try:
+        if not args.quiet and sys.stderr.isatty():
             progress = ProgressBar()
-        result = simulate(ssp, plant=args.plant, controller=args.controller, stop_time=args.stop_time,
-                          step_size=args.step, coupling=args.coupling, parameter_set=args.parameter_set,
-                          parameters=dict(args.overrides), progress=progress, on_log=on_log)
+        with warnings.catch_warnings():
+            if not args.debug:
+                # a diverging loop overflows in numpy before the master sees the non-finite
+                # state; the master's own line says what happened
+                warnings.simplefilter("ignore", RuntimeWarning)
+            result = simulate(ssp, plant=args.plant, controller=args.controller, stop_time=args.stop_time,
+                              step_size=args.step, coupling=args.coupling, parameter_set=args.parameter_set,
+                              parameters=dict(args.overrides), progress=progress, on_log=on_log,
+                              on_notice=on_notice, sink=CsvSink(out_dir / "results.csv"),
+                              record_every=args.record_every)
     except CosimError as e:
         write_summary({"status": "failed", "error": str(e)}, out_dir)
         raise
     finally:
         if progress is not None:
             progress.close()
-    info = write_results(result, out_dir)
+    info = summary(result)
+    write_summary(info, out_dir)
     if not args.no_plots and len(result.signals):
-        from .plots import plot_motion, plot_time_history
-        plot_motion(result, out_dir / "fig3a_motion.png")
-        plot_time_history(result, out_dir / "fig3b_time_history.png")
+        from .plots import plot_all
+        plot_all(result, out_dir, animate=args.animate, log_errors=args.log_errors)
     if not args.quiet:
         print(summary_table(info))
         print(f"results in {out_dir}")

@@ -41,8 +41,9 @@ class Connection:
 
 @dataclass
 class SystemStructure:
-    path: Path                  # the .ssd file
+    path: Path                  # the .ssd file (inside a temporary extraction for an archive)
     origin: Path                # what was read: the archive, directory or .ssd file
+    shown: str                  # the .ssd as messages name it: never the temporary extraction
     name: str
     components: dict            # name -> Component
     connections: list
@@ -59,14 +60,17 @@ def read_system_structure(path, workdir):
         raise CosimError(f"{path}: no such SSP file or directory")
     if path.is_dir():
         ssd_file = path / "SystemStructure.ssd"
+        shown = str
     elif path.suffix == ".ssd":
         ssd_file = path
+        shown = str
     else:
         ssd_file = _extract(path, Path(workdir))
+        shown = lambda file: f"{path}:{Path(file).relative_to(workdir).as_posix()}"  # noqa: E731
     if not ssd_file.is_file():
         raise CosimError(f"{path}: no SystemStructure.ssd")
-    root = _parse(ssd_file, "SystemStructureDescription.xsd")
-    return _system(path, ssd_file, root)
+    root = _parse(ssd_file, "SystemStructureDescription.xsd", shown)
+    return _system(path, ssd_file, root, shown)
 
 
 def _extract(archive, workdir):
@@ -80,24 +84,25 @@ def _extract(archive, workdir):
     return workdir / "SystemStructure.ssd"
 
 
-def _parse(file, schema_name):
+def _parse(file, schema_name, shown):
     try:
         root = etree.parse(str(file)).getroot()
     except etree.XMLSyntaxError as e:
-        raise CosimError(f"{file}: XML syntax error: {e}") from e
+        raise CosimError(f"{shown(file)}: XML syntax error: {e}") from e
     schema = etree.XMLSchema(file=str(SCHEMA_DIR / schema_name))
     if not schema.validate(root):
         errors = list(schema.error_log)
         first = errors[0]
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        raise CosimError(f"{file}: line {first.line}: not valid SSP 1.0: {first.message}{more}")
+        raise CosimError(f"{shown(file)}: line {first.line}: not valid SSP 1.0: {first.message}{more}")
     return root
 
 
-def _system(origin, ssd_file, root):
+def _system(origin, ssd_file, root, shown):
+    where = shown(ssd_file)
     system = root.find("ssd:System", NS)
     if system.find("ssd:Elements/ssd:System", NS) is not None:
-        raise CosimError(f"{ssd_file}: nested systems are not supported")
+        raise CosimError(f"{where}: nested systems are not supported")
     components = {}
     for element in system.findall("ssd:Elements/ssd:Component", NS):
         name = element.get("name")
@@ -105,11 +110,11 @@ def _system(origin, ssd_file, root):
             name=name,
             source=ssd_file.parent / element.get("source"),
             source_name=element.get("source"),
-            connectors=_connectors(element, f"{ssd_file}: component {name}"),
-            parameter_sets=_parameter_sets(element, ssd_file, name))
-    connections = [_connection(c, components, ssd_file) for c in system.findall("ssd:Connections/ssd:Connection", NS)]
+            connectors=_connectors(element, f"{where}: component {name}"),
+            parameter_sets=_parameter_sets(element, ssd_file, name, shown))
+    connections = [_connection(c, components, where) for c in system.findall("ssd:Connections/ssd:Connection", NS)]
     start_time, stop_time, step_size = _default_experiment(root)
-    return SystemStructure(path=ssd_file, origin=origin, name=system.get("name"), components=components,
+    return SystemStructure(path=ssd_file, origin=origin, shown=where, name=system.get("name"), components=components,
                            connections=connections, start_time=start_time, stop_time=stop_time,
                            step_size=step_size,
                            units={u.get("name") for u in root.findall("ssd:Units/ssc:Unit", NS)})
@@ -126,8 +131,8 @@ def _connectors(element, where):
     return connectors
 
 
-def _connection(c, components, ssd_file):
-    where = f"{ssd_file}: connection {c.get('startElement')}.{c.get('startConnector')} -> " \
+def _connection(c, components, shown_ssd):
+    where = f"{shown_ssd}: connection {c.get('startElement')}.{c.get('startConnector')} -> " \
             f"{c.get('endElement')}.{c.get('endConnector')}"
     ends = []
     for side in ("start", "end"):
@@ -148,21 +153,22 @@ def _connection(c, components, ssd_file):
     return Connection(start=ends[0], end=ends[1])
 
 
-def _parameter_sets(element, ssd_file, component):
+def _parameter_sets(element, ssd_file, component, shown):
     sets = {}
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         if binding.get("prefix"):
-            raise CosimError(f"{ssd_file}: component {component}: ParameterBinding prefixes are not supported")
+            raise CosimError(f"{shown(ssd_file)}: component {component}: ParameterBinding prefixes are not supported")
         source = binding.get("source")
         if source is None:
             parameter_set = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
-            where = f"{ssd_file}: component {component}"
+            where = f"{shown(ssd_file)}: component {component}"
         else:
             file = ssd_file.parent / source
             if not file.is_file():
-                raise CosimError(f"{ssd_file}: component {component}: parameter set {source} does not exist")
-            parameter_set = _parse(file, "SystemStructureParameterValues.xsd")
-            where = str(file)
+                raise CosimError(f"{shown(ssd_file)}: component {component}: parameter set {source} does not "
+                                 f"exist{_ssv_hint(ssd_file, source)}")
+            parameter_set = _parse(file, "SystemStructureParameterValues.xsd", shown)
+            where = shown(file)
         values = {}
         for p in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS):
             typed = p[0]
@@ -183,3 +189,12 @@ def _default_experiment(root):
         f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/osp:FixedStepAlgorithm", NS)]
     return (float(experiment.get("startTime", 0.0)), None if stop is None else float(stop),
             float(steps[0]) if steps else None)
+
+
+def _ssv_hint(ssd_file, source):
+    """ssp/SystemStructure.ssd names its parameter sets and FMUs as the packed archive holds
+    them (resources/…): the source file in a checkout is not runnable as it stands."""
+    if (ssd_file.parent / Path(source).name).is_file() and not (ssd_file.parent / "resources").is_dir():
+        return (" (this looks like the source SSD of a repository: run the archive that "
+                "`python -m cosim.build` packs from it, build/uvms_rac.ssp)")
+    return ""

@@ -441,6 +441,13 @@ def check_sampling(c: Context):
     between = instance.step(1, T / 2, T / 2)        # new inputs, no sample instant inside
     sampled = instance.step(2, T, T / 2)
     instance.free()
+    # what holds is the control output, the contract's outputs; a diagnostic such as the
+    # reference x_d(t) may follow the time between samples
+    from cosim.interface import joint_counts, required_variables
+    control = {n for n, causality, _ in required_variables(c.role, *joint_counts(list(fmu.variables)))
+               if causality == "output"}
+    is_control = np.array([v.name in control for v in fmu.outputs], dtype=bool)
+    between, sampled = np.where(is_control, between, held), np.where(is_control, sampled, held)
     if difference(fmu, held[None], between[None]):
         problems.append(f"the output changed between samples: {difference(fmu, held[None], between[None])}")
     if not difference(fmu, held[None], sampled[None]):

@@ -151,28 +151,42 @@ def model_structure(fmu: Path, role) -> Outcome:
 
 
 def interface(fmu: Path, role) -> Outcome:
-    """The contract of interface.md for the role: names, causality, type, unit (via the
-    master's own check, so the checker and the master cannot disagree), plus the contract's
-    rule that every variable is described and its signals are continuous."""
+    """The contract of interface.md for the role, required and optional reported apart: the
+    required signals (names, causality, type, unit, continuous, described) must all be there;
+    optional variables are checked where present and their absence is only reported. Through
+    the master's own check, so the checker and the master cannot disagree."""
     from fmpy import read_model_description
 
-    from cosim.interface import interface_problems, joint_counts, required_variables
+    from cosim.interface import interface_report, joint_counts, optional_variables, required_variables
 
     if role is None:
         return Outcome("interface", "skip", "no --role given (plant or controller)")
     md = read_model_description(str(fmu))
     names = [v.name for v in md.modelVariables]
     n_R, n_L = joint_counts(names)
-    problems = interface_problems(md, role, n_R, n_L)
+    required_problems, optional_problems, absent = interface_report(md, role, n_R, n_L)
     variables = {v.name: v for v in md.modelVariables}
-    for name, causality, _ in required_variables(role, n_R, n_L):
+    required = required_variables(role, n_R, n_L)
+    for name, _, _ in required:
         v = variables.get(name)
-        if v is not None and causality != "parameter" and v.variability != "continuous":
-            problems.append(f"{name}: variability {v.variability}, expected continuous")
-    problems += [f"{v.name}: no description" for v in md.modelVariables if not v.description]
-    return _outcome("interface", problems,
-                    f"the {role} contract for n_R = {n_R}, n_L = {n_L} joints "
-                    f"({len(required_variables(role, n_R, n_L))} variables)")
+        if v is not None and v.variability != "continuous":
+            required_problems.append(f"{name}: variability {v.variability}, expected continuous")
+    contract = [name for name, _, _ in required + optional_variables(role, n_R, n_L)]
+    required_problems += [f"{name}: no description" for name in contract
+                          if name in variables and not variables[name].description]
+    optional = (f"optional: {len(optional_problems)} mismatched ({'; '.join(optional_problems)})"
+                if optional_problems else "optional: as expected where present")
+    if absent:
+        optional += f", absent: {', '.join(absent)}"
+    undescribed = [v.name for v in md.modelVariables if not v.description and v.name not in contract]
+    if undescribed:
+        optional += f", {len(undescribed)} other variable(s) without description (e.g. {undescribed[0]})"
+    if required_problems or optional_problems:
+        required = (f"required: {len(required_problems)} problem(s): {'; '.join(required_problems)}"
+                    if required_problems else "required: all present")
+        return Outcome("interface", "fail", f"{required} | {optional}")
+    return Outcome("interface", "pass", f"required: the {role} signals for n_R = {n_R}, n_L = {n_L} joints "
+                                        f"({len(required)} variables) | {optional}")
 
 
 STATIC_CHECKS = {"validate": validate, "zip-layout": zip_layout, "schema": schema, "units": units,

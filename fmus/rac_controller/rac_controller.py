@@ -1,10 +1,13 @@
 """The digital RAC controller as an FMI 2.0 Co-Simulation FMU: a thin facade over `uvms.rac`.
 
-Variables as in shared/design/interface.md. The law samples its inputs at t = k·T and holds u(k)
+Variables as in docs/interface.md. The law samples its inputs at t = k·T and holds u(k)
 until the next sample; a communication step larger than T, or one that would pass a sample
 instant without stopping on it, is refused. The nominal model is built from the `model.*`
-parameters (the plant's names) when initialisation ends; the reference is laid out at the
-first sample, relative to the pose measured there.
+parameters (the plant's names) when initialisation ends, and the reference is laid out then,
+relative to the pose measured (the inputs), so that `ref.*` holds x_d at the start time from
+the first row on; a host whose inputs change before the first sample gets the reference laid
+out again there. After every step `ref.*` is x_d at the step's end; `task.*`, `error.*` and
+u are those of the last sample, held.
 """
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
@@ -16,7 +19,7 @@ import numpy as np
 import uvms
 from fmus.common.facade import (FmuError, Interface, fmu_state_hooks, open_bundle,
                                 reports_errors)
-from uvms.rac import Rac, RacState, TaskSpace, rac_step
+from uvms.rac import Rac, RacState, TaskSpace, rac_step, task_vector
 from uvms.rotations import quaternion_from_rpy, wrap_angle
 from uvms.trajectory import SCENARIOS, Trajectory, scenario_trajectory
 
@@ -153,6 +156,27 @@ class RacController(Fmi2Slave):
         self.out_error = io.span(f"error.{names[0]}", f"error.{names[-1]}")
         self.out_sigma = io["W.sigma_min"]
         io.freeze()
+        self._initial_outputs()
+
+    def _initial_outputs(self):
+        """ref.*, task.*, error.* and W.sigma_min at the start, from the measured inputs; u stays
+        0 until the first sample."""
+        self._measure()
+        self._lay_out_reference()
+        self.laid_out_from = self.q.copy()
+        rac, state = self.rac, self.state
+        uvms.update_kinematics(rac.model, state.data, self.q)
+        task_vector(rac, state)
+        reference = self._reference(0)[1]
+        self._publish_reference(reference)
+        self.out_task[:] = state.x
+        self.out_error[:] = reference - state.x
+        self.out_error[self.task.angle] = wrap_angle(self.out_error[self.task.angle])
+        self.out_sigma[0] = np.linalg.svd(state.W, compute_uv=False)[-1]
+
+    def _publish_reference(self, reference):
+        self.out_ref[:] = reference
+        self.out_ref[self.task.angle] = wrap_angle(reference[self.task.angle])
 
     @reports_errors
     def do_step(self, current_time, step_size):
@@ -171,7 +195,22 @@ class RacController(Fmi2Slave):
                 raise FmuError(f"the step from t = {current_time!r} s to {current_time + step_size!r} s passes "
                                f"the sample instant {following * T!r} s = {following} T without stopping "
                                f"there: communication points must include every k T")
+        if self.first_sample is not None:
+            self._reference_at(current_time + step_size)
         return True
+
+    def _reference_at(self, t):
+        """ref.* := x_d(t), t the end of the step: the value at the time of the row a host
+        records next (between samples too, for steps smaller than T)."""
+        since_first = t - self.first_sample * self.rac.T
+        if self.trajectory is not None:
+            self.trajectory.at(since_first, self.out_ref)
+            self._publish_reference(self.out_ref)
+            return
+        # external: x_d beyond the last sample is the linear extrapolation the law uses
+        ref = self.reference
+        fraction = since_first / self.rac.T - (self.last_sample - self.first_sample)
+        self._publish_reference(ref[1] + fraction * (ref[2] - ref[1]))
 
     _get_fmu_state, _set_fmu_state, _fmu_state_to_bytes, _fmu_state_from_bytes = fmu_state_hooks()
 
@@ -180,7 +219,8 @@ class RacController(Fmi2Slave):
         first sample; the held output u(k) and the inputs are variables, saved anyway."""
         hidden = {"rac.k": self.state.k, "rac.W_prev": self.state.W_prev,
                   "rac.e_x_prev": self.state.e_x_prev, "reference": self.reference,
-                  "first_sample": self.first_sample, "last_sample": self.last_sample}
+                  "first_sample": self.first_sample, "last_sample": self.last_sample,
+                  "laid_out_from": self.laid_out_from}
         if self.trajectory is not None:
             hidden.update({"trajectory.times": self.trajectory.times,
                            "trajectory.values": self.trajectory.values})
@@ -192,10 +232,12 @@ class RacController(Fmi2Slave):
         self.state.e_x_prev[:] = hidden["rac.e_x_prev"]
         self.reference[:] = hidden["reference"]
         self.first_sample, self.last_sample = hidden["first_sample"], hidden["last_sample"]
+        self.laid_out_from[:] = hidden["laid_out_from"]
         self.trajectory = Trajectory(hidden["trajectory.times"], hidden["trajectory.values"], self.rac.T) \
             if "trajectory.times" in hidden else None
 
-    def _sample(self, k):
+    def _measure(self):
+        """q, q̇ from the inputs."""
         io, s = self.interface, self.sensors
         if not (np.isfinite(s["pose"]).all() and np.isfinite(s["twist"]).all()
                 and np.isfinite(s["q"]).all() and np.isfinite(s["qd"]).all()):
@@ -206,15 +248,18 @@ class RacController(Fmi2Slave):
         q[7:] = s["q"]
         qd[:6] = s["twist"]
         qd[6:] = s["qd"]
+
+    def _sample(self, k):
+        self._measure()
+        q, qd = self.q, self.qd
         if self.first_sample is None:
             self.first_sample = k
-            self._lay_out_reference()
+            if not np.array_equal(q, self.laid_out_from):
+                self._lay_out_reference()
         reference = self._reference(k - self.first_sample)
         rac_step(self.rac, self.state, q, qd, reference)
         self.last_sample = k
         self.u[:] = self.state.u
-        self.out_ref[:] = reference[1]
-        self.out_ref[self.task.angle] = wrap_angle(reference[1][self.task.angle])
         self.out_task[:] = self.state.x
         self.out_error[:] = self.state.e_x
         self.out_sigma[0] = self.state.sigma_min

@@ -1,3 +1,4 @@
+import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -16,6 +17,14 @@ def standins(tmp_path_factory):
     out = tmp_path_factory.mktemp("standins")
     return {"plant": build("standin_plant.py", out, "uvms_plant.fmu"),
             "controller": build("standin_pd.py", out, "rac_controller.fmu")}
+
+
+@pytest.fixture(scope="session")
+def minimal(tmp_path_factory):
+    """Third-party-like FMUs with only the signals of their role: {"plant", "controller"}."""
+    out = tmp_path_factory.mktemp("minimal")
+    return {"plant": build("minimal_plant.py", out, "minimal_plant.fmu"),
+            "controller": build("minimal_pd.py", out, "minimal_pd.fmu")}
 
 
 @pytest.fixture(scope="session")
@@ -58,3 +67,17 @@ def copy_without(ssd_dir, *names):
     for name in names:
         (ssd_dir / name).unlink()
     return ssd_dir
+
+
+@pytest.fixture(scope="session")
+def real_builds(tmp_path_factory):
+    """Our FMUs and SSPs for the paper robot and dual_6dof: {"paper": dir, "dual_6dof": dir}."""
+    root = Path(__file__).resolve().parents[2]
+    builds = {}
+    for robot in ("paper", "dual_6dof"):
+        out = tmp_path_factory.mktemp(robot)
+        done = subprocess.run([sys.executable, "-m", "cosim.build", "--robot", str(root / "uvms" / "robots" / f"{robot}.toml"),
+                               "--out", str(out)], cwd=root, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        builds[robot] = out
+    return builds

@@ -34,7 +34,7 @@ def read_csv(path):
 def test_run_writes_the_four_files(capsys, ssp_file, tmp_path):
     code, out, err = run(capsys, ssp_file, "--stop-time", 2, "--out", tmp_path)
     assert code == 0, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(OUTPUT_FILES)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(set(OUTPUT_FILES) - {"motion.gif"})
     header, data = read_csv(tmp_path / "results.csv")
     assert header[0] == "time" and "arm_R.tip.position[1]" in header and "base.force[1]" in header
     assert "error.arm_L.tip.position[3]" in header and "W.sigma_min" in header
@@ -43,9 +43,12 @@ def test_run_writes_the_four_files(capsys, ssp_file, tmp_path):
     assert summary["status"] == "completed"
     assert set(summary["tracking_error"]) == {"base.position", "base.rpy", "arm_R.tip", "arm_L.tip"}
     tip = summary["tracking_error"]["arm_R.tip"]
-    errors = data[1:, [header.index("error.arm_R.tip.position[1]"), header.index("error.arm_R.tip.position[3]")]]
+    # from aligned rows: the reference and the plant's end tip of one row
+    errors = np.column_stack([data[:, header.index(f"ref.arm_R.tip.position[{i}]")]
+                              - data[:, header.index(f"arm_R.tip.position[{i}]")] for i in (1, 3)])
     assert tip["unit"] == "m"
     assert tip["max"] == pytest.approx(np.sqrt((errors ** 2).sum(axis=1)).max(), rel=1e-12)
+    assert tip["rms"] == pytest.approx(np.sqrt((errors ** 2).sum(axis=1).mean()), rel=1e-12)
     assert summary["fmus"]["plant"]["sha256"] and summary["sampling_period_T"] == 0.01
     assert summary["simulated_time"] == pytest.approx(2.0)
     assert "arm_R.tip" in out and "real-time factor" in out

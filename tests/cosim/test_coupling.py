@@ -57,13 +57,17 @@ def test_plant_input_over_step_k_is_controller_row(runs, standins, tmp_path, cou
 
 
 @pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
-def test_controller_samples_plant_row_k(runs, coupling):
-    """The controller's error at row k+1 is its reference minus the plant output of row k."""
+def test_rows_are_aligned(runs, coupling):
+    """ref.X on row k is x_d(t_k), row 0 included; the error the controller reports on row k+1
+    is that of its sample at t_k: ref.X − X of row k."""
     s = runs[coupling].signals
     for name in ("arm_R.tip.position[1]", "arm_L.tip.position[3]"):
         assert np.abs(s["error." + name][1:]).max() > 1e-3       # not trivially zero
-        np.testing.assert_allclose(s["error." + name][1:], s["ref." + name][1:] - s[name][:-1],
+        np.testing.assert_allclose(s["error." + name][1:], s["ref." + name][:-1] - s[name][:-1],
                                    rtol=0, atol=1e-12)
+        # the stand-in's references are offsets from the start: at t = 0 it is the measured value
+        assert s["ref." + name][0] == s[name][0] != 0
+        assert s["error." + name][0] == 0
 
 
 def test_jacobi_lags_gauss_seidel(runs):

@@ -24,14 +24,16 @@ ECOS_PRECISION = 1e-6       # ecos logs six decimals
 FMUS = {"plant": "uvms_plant", "controller": "rac_controller"}
 
 
-def largest_difference(ecos_log: dict, component: str, reference: np.ndarray) -> float:
-    """Largest |ecos − reference| over every Real output of `component` that both recorded."""
+def largest_difference(ecos_log: dict, component: str, reference: np.ndarray, first_row=0) -> float:
+    """Largest |ecos − reference| over every Real output of `component` that both recorded,
+    from row `first_row` on."""
     names = [n for n in reference.dtype.names[1:] if f"{component}::{n}" in ecos_log]
     assert len(names) > 5, names
     rows = len(reference)
     assert len(ecos_log["time"]) == rows
     np.testing.assert_allclose(ecos_log["time"], reference["time"], atol=1e-9)
-    return max(float(np.max(np.abs(ecos_log[f"{component}::{n}"] - reference[n]))) for n in names)
+    return max(float(np.max(np.abs(ecos_log[f"{component}::{n}"][first_row:] - reference[n][first_row:])))
+               for n in names)
 
 
 @pytest.fixture(scope="session", params=sorted(FMUS))
@@ -93,8 +95,13 @@ def test_ssp_closed_loop_in_ecos_equals_our_jacobi_master(ecos, real_build, tmp_
     ecos_log = ecos_columns(tmp_path / "uvms_rac.csv")
     jacobi = master_run(ssp, "jacobi", tmp_path / "jacobi")
     gauss_seidel = master_run(ssp, "gauss-seidel", tmp_path / "gauss-seidel")
-    for component in FMUS:
-        assert largest_difference(ecos_log, component, jacobi) <= ECOS_PRECISION
+    assert largest_difference(ecos_log, "plant", jacobi) <= ECOS_PRECISION
+    assert largest_difference(ecos_log, "controller", jacobi, first_row=1) <= ECOS_PRECISION
+    # Row 0: ecos leaves initialisation mode in every FMU before it passes the plant's initial
+    # outputs on, so the controller's start-time diagnostics (ref.*, task.*: cosim/master.py,
+    # initialisation) come from its inputs' start values there; its command u is the same.
+    command = [n for n in jacobi.dtype.names if n.startswith(("base.force", "base.torque")) or ".tau[" in n]
+    assert max(abs(ecos_log[f"controller::{n}"][0] - jacobi[n][0]) for n in command) <= ECOS_PRECISION
     assert largest_difference(ecos_log, "plant", gauss_seidel) > 1e3 * ECOS_PRECISION
 
 

@@ -86,6 +86,15 @@ def arm_sigma_min(q):
     return math.sqrt(max(0.0, (frob - math.sqrt(max(0.0, frob * frob - 4 * det * det))) / 2))
 
 
+def damped_step(x, v, force, mass, damping, drift, h):
+    """Exact solution of m·x'' = force − d·(x' − drift) over h."""
+    rate = damping / mass
+    v_end = drift + force / damping
+    decay = math.exp(-rate * h)
+    return (x + v_end * h + (v - v_end) * (1 - decay) / rate,
+            v_end + (v - v_end) * decay)
+
+
 def add_real(slave, name, causality, start, description):
     """Register the Real `name`, stored in `slave.values` (structured names are no attributes)."""
     slave.values[name] = start

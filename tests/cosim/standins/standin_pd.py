@@ -1,5 +1,6 @@
 """Stand-in controller FMU: a sampled PD law on every coordinate, on the controller side of
-the interface. The base holds the pose measured at the first sample; each joint follows
+the interface. The base holds the pose measured at the start (the inputs when initialisation
+ends); each joint follows
 q0 + amplitude·sin(2π t / period). Diagnostics `ref.*`, `error.*`, `W.sigma_min` as the RAC
 controller's. Samples at t = k·T and holds its output in between; a step larger than T is an
 error (fmi2Error), as interface.md demands."""
@@ -34,12 +35,19 @@ class StandinPD(Fmi2Slave):
                                   ("scenario.amplitude", 0.2, "joint reference amplitude"),
                                   ("scenario.period", 4.0, "joint reference period")):
             add_real(self, name, Fmi2Causality.parameter, start, what)
-        self.hold = None   # base pose and joint angles captured at the first sample
+        self.hold = None   # base pose and joint angles measured at the start
 
     @staticmethod
     def _task_groups():
         return [vector("base.position"), vector("base.rpy")] + [
             [f"{arm}.{c}" for c in TASK_TIP] for arm in ARMS]
+
+    @reports_errors
+    def exit_initialization_mode(self):
+        # the references are offsets from the state measured at the start (the inputs now)
+        self._check_inputs()
+        self.hold = {name: self.values[name] for name in sensor_names()}
+        self._publish_reference(0.0)
 
     @reports_errors
     def do_step(self, current_time, step_size):
@@ -49,39 +57,49 @@ class StandinPD(Fmi2Slave):
         k = round(current_time / period)
         if abs(current_time - k * period) <= 1e-9 * period:
             self._sample(current_time)
+        self._publish_reference(current_time + step_size)
         return True
+
+    def _check_inputs(self):
+        for name in sensor_names():
+            if not math.isfinite(self.values[name]):
+                raise ValueError(f"input {name} is not finite: {self.values[name]}")
+
+    def _desired(self, t):
+        """{task name: x_d(t)} and the joint references q_d(t)."""
+        offset = self.values["scenario.amplitude"] * math.sin(2 * math.pi * t / self.values["scenario.period"])
+        q_ref = {q: self.hold[q] + offset for arm in ARMS for q in vector(f"{arm}.q", N_JOINTS)}
+        desired = {name: self.hold[name] for name in vector("base.position") + vector("base.rpy")}
+        for arm in ARMS:
+            tip = arm_points(arm, self.hold["base.position[1]"], self.hold["base.position[3]"],
+                             self.hold["base.rpy[2]"], [q_ref[q] for q in vector(f"{arm}.q", N_JOINTS)])[0][-1]
+            desired.update({f"{arm}.{component}": d for component, d in zip(TASK_TIP, tip)})
+        return desired, q_ref
+
+    def _publish_reference(self, t):
+        """ref.* := x_d(t): the value at the time of the row the host records next."""
+        for name, value in self._desired(t)[0].items():
+            self.values["ref." + name] = value
 
     def _sample(self, t):
         v = self.values
-        for name in sensor_names():
-            if not math.isfinite(v[name]):
-                raise ValueError(f"input {name} is not finite: {v[name]}")
-        if self.hold is None:
-            self.hold = {name: v[name] for name in sensor_names()}
-        offset = v["scenario.amplitude"] * math.sin(2 * math.pi * t / v["scenario.period"])
+        self._check_inputs()
+        desired, q_ref = self._desired(t)
         forces = iter(actuator_names())
-        base = {}
         for position, _, velocity, _ in BASE_STATE:
             for x, xd in zip(vector(position), vector(velocity)):
-                base[x] = self.hold[x]
-                v[next(forces)] = v["kp"] * (self.hold[x] - v[x]) - v["kd"] * v[xd]
-        q_ref = {}
+                v[next(forces)] = v["kp"] * (desired[x] - v[x]) - v["kd"] * v[xd]
         for arm in ARMS:
             for q, qd in zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS)):
-                q_ref[q] = self.hold[q] + offset
                 v[next(forces)] = v["kp"] * (q_ref[q] - v[q]) - v["kd"] * v[qd]
         for name in vector("base.position") + vector("base.rpy"):
-            v["ref." + name] = base[name]
-            v["error." + name] = base[name] - v[name]
+            v["error." + name] = desired[name] - v[name]
         sigma = []
         for arm in ARMS:
             joints = vector(f"{arm}.q", N_JOINTS)
-            desired = arm_points(arm, base["base.position[1]"], base["base.position[3]"],
-                                 base["base.rpy[2]"], [q_ref[q] for q in joints])[0][-1]
             actual = arm_points(arm, v["base.position[1]"], v["base.position[3]"],
                                 v["base.rpy[2]"], [v[q] for q in joints])[0][-1]
-            for component, d, a in zip(TASK_TIP, desired, actual):
-                v[f"ref.{arm}.{component}"] = d
-                v[f"error.{arm}.{component}"] = d - a
+            for component, a in zip(TASK_TIP, actual):
+                v[f"error.{arm}.{component}"] = desired[f"{arm}.{component}"] - a
             sigma.append(arm_sigma_min([v[q] for q in joints]))
         v["W.sigma_min"] = min(sigma)

@@ -6,16 +6,8 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave
 
-from standin_common import add_real, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names, arm_points, vector
-
-
-def _damped_step(x, v, force, mass, damping, drift, h):
-    """Exact solution of m·x'' = force − d·(x' − drift) over h."""
-    rate = damping / mass
-    v_end = drift + force / damping
-    decay = math.exp(-rate * h)
-    return (x + v_end * h + (v - v_end) * (1 - decay) / rate,
-            v_end + (v - v_end) * decay)
+from standin_common import (add_real, damped_step, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names,
+                            arm_points, vector)
 
 
 class StandinPlant(Fmi2Slave):
@@ -77,7 +69,7 @@ class StandinPlant(Fmi2Slave):
             drift = 0.0
             if position.startswith("base.position"):
                 drift = self.values["fluid.current" + position[len("base.position"):]]
-            self.values[position], self.values[velocity] = _damped_step(
+            self.values[position], self.values[velocity] = damped_step(
                 self.values[position], self.values[velocity], self.values[force],
                 self._inertia(position), damping, drift, step_size)
             if abs(self.values[velocity]) > self.values["limit.speed"]:

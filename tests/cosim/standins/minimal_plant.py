@@ -1,0 +1,40 @@
+"""Minimal third-party plant: the signals of the plant role and nothing else (no init.*, no
+end-tip poses, no parameters, no diagnostics). Every coordinate is a damped double integrator,
+starting from a fixed pose away from zero."""
+
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave
+
+from standin_common import add_real, damped_step, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names, vector
+
+START = {"base.position[3]": -2.0, "arm_R.q[1]": 0.5, "arm_R.q[2]": -0.4, "arm_L.q[1]": -0.5, "arm_L.q[2]": 0.4}
+MASS, DAMPING = 20.0, 5.0
+
+
+class MinimalPlant(Fmi2Slave):
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = "Minimal plant: damped double integrators, only the interface's signals"
+        self.values = {}
+        self.coordinates = []
+        for (position, _, velocity, _), force in zip(BASE_STATE, ("base.force", "base.torque")):
+            self.coordinates += zip(vector(position), vector(velocity), vector(force))
+        for arm in ARMS:
+            self.coordinates += zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS),
+                                    vector(f"{arm}.tau", N_JOINTS))
+        for position, velocity, _ in self.coordinates:
+            add_real(self, position, Fmi2Causality.output, START.get(position, 0.0), "state")
+            add_real(self, velocity, Fmi2Causality.output, 0.0, "state")
+        for name in actuator_names():
+            add_real(self, name, Fmi2Causality.input, 0.0, "generalised force")
+
+    @reports_errors
+    def do_step(self, current_time, step_size):
+        for position, velocity, force in self.coordinates:
+            if not math.isfinite(self.values[force]):
+                raise ValueError(f"input {force} is not finite: {self.values[force]}")
+            self.values[position], self.values[velocity] = damped_step(
+                self.values[position], self.values[velocity], self.values[force], MASS, DAMPING, 0.0, step_size)
+        return True
