@@ -582,8 +582,9 @@ class _Loop:
         metrics = RunMetrics(names, self.units)
         recorded = n_steps // record_every + 1 + (n_steps % record_every != 0)
         sink.open(names, self.units, recorded)
-        block = np.empty((BLOCK_ROWS, self.n_columns))
-        filled = rows = 0
+        # every communication point goes into the metrics, the recorded ones to the sink
+        block, every = np.empty((BLOCK_ROWS, self.n_columns)), np.empty((BLOCK_ROWS, self.n_columns))
+        filled = rows = seen = 0
         # `row` holds the last complete communication point, `fill` the one being computed
         row, fill = np.full(self.n_columns, np.nan), np.full(self.n_columns, np.nan)
         row[0] = start
@@ -595,10 +596,19 @@ class _Loop:
             if filled == BLOCK_ROWS:
                 flush()
 
+        def measure(values):
+            nonlocal seen
+            every[seen] = values
+            seen += 1
+            if seen == BLOCK_ROWS:
+                flush()
+
         def flush():
-            nonlocal filled
+            nonlocal filled, seen
+            if seen:
+                metrics.add(every[:seen])
+                seen = 0
             if filled:
-                metrics.add(block[:filled])
                 sink.write(block[:filled])
                 filled = 0
 
@@ -622,6 +632,7 @@ class _Loop:
                 if not np.isfinite(row).all():
                     raise _Diverged(start, self._not_finite(row))
                 record(row)
+                measure(row)
                 last_recorded = 0
                 for k in range(n_steps):
                     if interrupt.requested:
@@ -643,6 +654,7 @@ class _Loop:
                     if not np.isfinite(fill).all():
                         raise _Diverged(fill[0], self._not_finite(fill))
                     row, fill = fill, row
+                    measure(row)
                     if (k + 1) % record_every == 0:
                         record(row)
                         last_recorded = k + 1

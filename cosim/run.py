@@ -20,14 +20,17 @@ from .results import OUTPUT_FILES, CsvSink, summary, summary_table, write_summar
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SSP = ROOT / "build" / "uvms_rac.ssp"
+RESULTS = ROOT / "results"      # where default output directories go
 
 
 class ProgressBar:
     """A bar on stderr (a terminal: never into a redirected log) that appears only once a run
     has taken longer than a second."""
 
-    def __init__(self, stream=sys.stderr, delay=1.0):
-        self.stream, self.delay = stream, delay
+    DELAY = 1.0     # s
+
+    def __init__(self, stream=None):
+        self.stream, self.delay = stream or sys.stderr, self.DELAY
         self.began = time.perf_counter()
         self.shown = False
 
@@ -109,7 +112,7 @@ def _clear(out_dir):
 def default_out_dir(robot, parameter_set, coupling):
     """results/<robot>-<parameter set>-<coupling>: runs of other robots, parameter sets or
     couplings never overwrite each other."""
-    return ROOT / "results" / f"{robot}-{parameter_set}-{coupling}"
+    return RESULTS / f"{robot}-{parameter_set}-{coupling}"
 
 
 def _robot_name(ssp, plant, controller):
@@ -189,6 +192,9 @@ def main(argv=None):
     args = parser().parse_args(argv)
     try:
         run(args)
+    except KeyboardInterrupt:   # before or after the run: the run itself ends as `interrupted`
+        print("error: interrupted", file=sys.stderr)
+        return 1
     except CosimError as e:
         if args.debug:
             raise
