@@ -17,14 +17,85 @@ DEFAULT_FMUS = (ROOT / "build" / "uvms_plant.fmu", ROOT / "build" / "rac_control
 DEFAULT_OUT = ROOT / "docs" / "interface.md"
 ORDER = {"input": 0, "output": 1, "parameter": 2, "calculatedParameter": 3, "local": 4, "independent": 5}
 
-HEADER = """# FMU interface (generated)
+HEADER = """# FMU interface
+
+The closed loop is two FMI 2.0 Co-Simulation FMUs, a **plant** and a **controller**, connected by
+name. Either may be replaced by an FMU made elsewhere (in C, Modelica, Simulink, …) that keeps
+the rules below; `python -m cosim.check THEIR.fmu --role plant|controller` says whether it does,
+and the master (`python -m cosim.run`) checks them again before every run.
+
+## The contract
+
+**Joint counts.** Arm R and arm L have `n_R` and `n_L` joints (2 and 2 for the default robot
+`uvms/robots/paper.toml`, 6 and 6 for `dual_6dof.toml`). Both halves and the SSP must be made for
+the same counts; the master refuses a pair that is not, naming both counts.
+
+**Names.** Exact and case-sensitive, FMI structured names, indices from 1: `base.position[3]`
+is the third component of the base position, `arm_L.q[2]` the second joint of arm L.
+
+**Units, frames, conventions.** Every Real is in SI units, and its `unit` attribute says which
+(declared in `UnitDefinitions`). Positions, velocities, forces and torques are components in the
+inertial frame Σ_I, whose z axis points up. `base.position` is the base reference point r0 (the
+middle of the base cylinder); `base.torque` acts about r0. Attitudes are roll, pitch, yaw with
+R = Rz(yaw)·Ry(pitch)·Rx(roll). Joint angles and torques follow the joint axes of the robot file.
+
+**Required of each role: the signals.** These, with exactly these causalities and units, are
+all a replacement must have (variability continuous, type Real):
+
+| signal | unit | plant | controller |
+|---|---|---|---|
+| `base.position[1..3]` | m | output | input |
+| `base.rpy[1..3]` | rad | output | input |
+| `base.velocity[1..3]` (v0 in Σ_I) | m/s | output | input |
+| `base.angular_velocity[1..3]` (ω0 in Σ_I) | rad/s | output | input |
+| `arm_R.q[1..n_R]`, `arm_L.q[1..n_L]` | rad | output | input |
+| `arm_R.qd[1..n_R]`, `arm_L.qd[1..n_L]` | rad/s | output | input |
+| `base.force[1..3]` | N | input | output |
+| `base.torque[1..3]` | N.m | input | output |
+| `arm_R.tau[1..n_R]`, `arm_L.tau[1..n_L]` | N.m | input | output |
+
+**Optional: used when present.** Anything else is the FMU's own business. The master uses
+these when an FMU has them, checks their causality and unit then, and says in one notice line
+what it does without them:
+- plant outputs `arm_R.tip.position[1..3]` [m], `arm_R.tip.rpy[1..3]` [rad] and the same for
+  `arm_L`: the end-tip poses, for end-tip tracking errors and figures; `arm_*.joint[i].position[1..3]`
+  [m] to draw the arms; any further diagnostics (energy, momentum, …);
+- plant parameters `init.<signal>` (the initial state), physical parameters, scale factors;
+- a controller parameter `T` [s], its sampling period: where it exists, the communication step
+  must not exceed `T` and must divide it;
+- controller outputs `ref.<task>` (desired task value x_d at the time of the output), `task.<task>`
+  (the task value x(k) of the last sample) and `error.<task>` (x_d(k) − x(k) of the last sample,
+  angles wrapped to (−π, π]), with `<task>` a plant output name such as `arm_R.tip.position[1]`
+  or `base.rpy[3]`: with `ref.*` the master computes tracking errors.
+
+A parameter set of the SSP that binds a variable a replacement lacks is skipped with a notice;
+`--set` of a variable the FMU lacks is an error.
+
+**Timing.** A controller with a sampling period T reads its inputs at t = k·T and holds its
+command u(k) until the next sample. A step longer than T, or one that passes a sample instant
+without stopping on it, is refused with fmi2Error and a message. Communication steps may be
+smaller than T. A controller's command may depend on the inputs of the same instant only through
+the sample: it has no direct feedthrough.
+
+**Initialisation.** Parameters are set before initialisation mode; inputs may be set in it. The
+plant's outputs are its initial state once initialisation mode ends. Our controller computes
+its start-time outputs (`ref.*` at the start time, `task.*`, `error.*`; u = 0 until the first
+sample) from its inputs when initialisation mode ends, and lays its reference out again at the
+first sample if the inputs changed in between.
+
+**Errors.** A non-finite input or parameter, a value out of its physical range (a negative mass,
+a zero density, …) or a step the FMU cannot take gives fmi2Error and a log message naming the
+variable and the value; the host keeps running.
+
+**Descriptions.** Every variable of our FMUs has a description and every Real a unit, and
+`fmpy validate` reports no problem for them. (PythonFMU writes neither units nor
+InitialUnknowns: `python -m cosim.build` completes the modelDescription.)
+
+## The variables of our FMUs (generated)
 
 Generated by `python -m cosim.interface_doc` from the modelDescription.xml of the FMUs that
 `python -m cosim.build` makes for the default robot (`uvms/robots/paper.toml`, 2 joints per arm);
-a test checks that this file matches a fresh build. The contract behind it, which a third-party
-FMU must honour to replace either half, is `shared/design/interface.md`: the signal names, units,
-frames (Σ_I, z up, torques about the base reference point, RPY = Rz·Ry·Rx) and causalities.
-A vector `x[i]`, i = 1..n, is one row.
+a test checks that this part matches a fresh build. A vector `x[i]`, i = 1..n, is one row.
 """
 
 
@@ -74,7 +145,7 @@ def _start(starts):
 def fmu_section(path: Path) -> str:
     md = read_model_description(str(path), validate=False)
     variables = sorted(md.modelVariables, key=lambda v: ORDER.get(v.causality, 9))
-    lines = [f"## `{md.modelName}` ({path.name})", "", md.description or "", "",
+    lines = [f"### `{md.modelName}` ({path.name})", "", md.description or "", "",
              f"FMI {md.fmiVersion} Co-Simulation, model identifier `{md.coSimulation.modelIdentifier}`, "
              f"{len(md.modelVariables)} variables; default experiment: "
              f"{md.defaultExperiment.startTime}–{md.defaultExperiment.stopTime} s, "

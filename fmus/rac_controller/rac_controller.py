@@ -70,10 +70,13 @@ class RacController(Fmi2Slave):
         for name, arm in arms:
             io.declare(f"{name}.tau", "N.m", f"commanded torque of joint {{i}} of arm {arm.name}",
                        "output", "continuous", size=len(arm.links))
-        for prefix, what in (("ref", "desired value x_d(k)"), ("task", "task value x(k) at the last sample"),
-                             ("error", "tracking error e_x(k) = x_d(k) - x(k), angles wrapped")):
+        for prefix, before, after in (
+                ("ref", "desired value x_d(t) of", "at the time t of the output (the end of the last step; the "
+                 "start time in initialisation)"),
+                ("task", "task value x(k) of", "at the last sample, held"),
+                ("error", "tracking error e_x(k) = x_d(k) - x(k) of", "at the last sample, held; angles wrapped")):
             for name, unit in zip(task.names, task.units):
-                io.declare(f"{prefix}.{name}", unit, f"{what} of {name}", "output", "continuous")
+                io.declare(f"{prefix}.{name}", unit, f"{before} {name} {after}", "output", "continuous")
         io.declare("W.sigma_min", "m", "smallest singular value of W(k) at the last sample (near a stretched "
                    "arm it is set by the arm rows, in m per rad)", "output", "continuous")
 

@@ -1,6 +1,6 @@
 """The UVMS plant as an FMI 2.0 Co-Simulation FMU: a thin facade over `uvms`.
 
-Variables as in shared/design/interface.md; `n` (joints per arm) comes from the robot file the
+Variables as in docs/interface.md; `n` (joints per arm) comes from the robot file the
 FMU was built for (resources/robot.toml). The model is built from the parameters when
 initialisation ends; each communication step integrates the state with the inputs held.
 """
