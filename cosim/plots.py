@@ -98,6 +98,9 @@ class Scene:
         extent = np.ptp(self.points(), axis=0)
         reach = max(extent.max(), self.length or 0.0, 1e-9)
         flat = [i for i in range(3) if extent[i] < 1e-6 * reach]
+        if len(flat) > 1 or not self.chains:
+            # a robot at rest, or a base alone: nothing tells its plane; the side view
+            return [(0, 2, "side view (x–z)")]
         if flat:
             plane = [i for i in range(3) if i != flat[0]]
             return [(plane[0], plane[1], f"{AXES[plane[0]]}–{AXES[plane[1]]} plane (the robot's plane)")]
@@ -173,7 +176,7 @@ def _set_limits(ax, scene, axes):
         if outline is not None:
             pts.append(outline)
     pts = np.concatenate(pts)
-    margin = 0.06 * max(np.ptp(pts, axis=0).max(), 0.1)
+    margin = max(0.06 * np.ptp(pts, axis=0).max(), 0.05)
     ax.set_xlim(pts[:, 0].min() - margin, pts[:, 0].max() + margin)
     ax.set_ylim(pts[:, 1].min() - margin, pts[:, 1].max() + margin)
     ax.set_aspect("equal", adjustable="box")
@@ -246,8 +249,8 @@ def plot_motion(result, path):
             if not scene.chains:
                 ax.text(0.5, 0.02, "the plant reports no joint or end-tip positions: arms not drawn",
                         transform=ax.transAxes, ha="center", fontsize=8, color="0.3")
-        handles = [Line2D([], [], color="k", lw=0.7, label="end-tip paths"),
-                   Line2D([], [], color="0.4", ls=":", label="base path")]
+        handles = [Line2D([], [], color="k", lw=0.7, label="end-tip paths")] if scene.chains else []
+        handles.append(Line2D([], [], color="0.4", ls=":", label="base path"))
         if any(r is not None for r in scene.references.values()):
             handles.append(Line2D([], [], color="tab:red", lw=3.5, alpha=0.35, label="end-tip references"))
         if scene.base_reference is not None:
@@ -321,6 +324,8 @@ def _errors(ax, result, pairs, angles, log_scale):
         ax.text(0.5, 0.5, "no references to compare with\n(the controller has no ref.* outputs\n"
                 "matching plant outputs)" if not pairs else "no angle references" if angles
                 else "no position references", transform=ax.transAxes, ha="center", va="center", color="0.3")
+        ax.set_yticks([])
+        ax.grid(False)
         return
     for (name, values), colour in zip(series, _colours(len(series))):
         if log_scale:
