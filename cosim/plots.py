@@ -338,6 +338,15 @@ def _errors(ax, result, pairs, angles, log_scale):
     _legend(ax)
 
 
+def _finish_time_panels(fig, axes, title, path):
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def plot_time_history(result, path, log_errors=False):
     """Fig. 3b: base pose and end-tip poses against their references, and the tracking errors
     from aligned rows (position errors in mm, angles in degrees)."""
@@ -367,12 +376,7 @@ def plot_time_history(result, path, log_errors=False):
                 axes[1, 1].set_visible(False)
         _errors(axes[2, 0], result, pairs, angles=False, log_scale=log_errors)
         _errors(axes[2, 1], result, pairs, angles=True, log_scale=log_errors)
-        for ax in axes[2]:
-            ax.set_xlabel("t [s]")
-        fig.suptitle(title_of(result, "Tracking"))
-        fig.tight_layout()
-        fig.savefig(path)
-        plt.close(fig)
+        _finish_time_panels(fig, axes, title_of(result, "Tracking"), path)
 
 
 def plot_inputs(result, path):
@@ -395,12 +399,7 @@ def plot_inputs(result, path):
             ax.set_title(title)
             ax.set_ylabel(ylabel)
             _legend(ax)
-        for ax in axes[2]:
-            ax.set_xlabel("t [s]")
-        fig.suptitle(title_of(result, "Control inputs and joint angles"))
-        fig.tight_layout()
-        fig.savefig(path)
-        plt.close(fig)
+        _finish_time_panels(fig, axes, title_of(result, "Control inputs and joint angles"), path)
 
 
 def animate_motion(result, path, frames=80, fps=15):

@@ -17,19 +17,9 @@ import pytest
 from cosim import run as cli
 from cosim.results import CsvSink
 
+from .test_cli import read_csv, run
+
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def run(capsys, *args):
-    code = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def read_csv(path):
-    with open(path) as f:
-        header = [h.strip('"') for h in f.readline().strip().split(",")]
-    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
 
 
 @pytest.mark.parametrize("args, message", [

@@ -2,22 +2,16 @@
 rest is used when present and reported when absent; halves of different robots are refused."""
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
 
-from cosim import run as cli
 from cosim.compliance.static import interface as interface_check
 from cosim.interface import interface_report
 from cosim.master import simulate
 
-
-def run(capsys, *args):
-    code = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
+from .test_cli import run
 
 
 def test_minimal_fmus_have_every_required_variable(minimal):

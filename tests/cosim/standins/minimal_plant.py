@@ -6,7 +6,7 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave
 
-from standin_common import add_real, damped_step, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names, vector
+from standin_common import add_real, coordinates, damped_step, reports_errors, actuator_names
 
 START = {"base.position[3]": -2.0, "arm_R.q[1]": 0.5, "arm_R.q[2]": -0.4, "arm_L.q[1]": -0.5, "arm_L.q[2]": 0.4}
 MASS, DAMPING = 20.0, 5.0
@@ -18,12 +18,7 @@ class MinimalPlant(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = "Minimal plant: damped double integrators, only the interface's signals"
         self.values = {}
-        self.coordinates = []
-        for (position, _, velocity, _), force in zip(BASE_STATE, ("base.force", "base.torque")):
-            self.coordinates += zip(vector(position), vector(velocity), vector(force))
-        for arm in ARMS:
-            self.coordinates += zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS),
-                                    vector(f"{arm}.tau", N_JOINTS))
+        self.coordinates = coordinates()
         for position, velocity, _ in self.coordinates:
             add_real(self, position, Fmi2Causality.output, START.get(position, 0.0), "state")
             add_real(self, velocity, Fmi2Causality.output, 0.0, "state")

@@ -37,6 +37,16 @@ def actuator_names():
             + sum((vector(f"{arm}.tau", N_JOINTS) for arm in ARMS), []))
 
 
+def coordinates():
+    """(position name, velocity name, input name) of every coordinate: base, then the joints."""
+    pairs = []
+    for (position, _, velocity, _), force in zip(BASE_STATE, ("base.force", "base.torque")):
+        pairs += zip(vector(position), vector(velocity), vector(force))
+    for arm in ARMS:
+        pairs += zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS), vector(f"{arm}.tau", N_JOINTS))
+    return pairs
+
+
 def unit_of(name):
     """The unit of any stand-in variable, from its name (prefixes as interface.md)."""
     for prefix in ("init.", "ref.", "error.", "scenario.base."):

@@ -6,7 +6,7 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave
 
-from standin_common import (add_real, damped_step, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names,
+from standin_common import (add_real, coordinates, damped_step, reports_errors, ARMS, N_JOINTS, actuator_names,
                             arm_points, vector)
 
 
@@ -16,13 +16,7 @@ class StandinPlant(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = "Stand-in UVMS plant: damped double integrators on the interface"
         self.values = {}
-        # (position name, velocity name, input name) per coordinate
-        self.coordinates = []
-        for (position, _, velocity, _), force in zip(BASE_STATE, ("base.force", "base.torque")):
-            self.coordinates += zip(vector(position), vector(velocity), vector(force))
-        for arm in ARMS:
-            self.coordinates += zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS),
-                                    vector(f"{arm}.tau", N_JOINTS))
+        self.coordinates = coordinates()
         for position, velocity, _ in self.coordinates:
             for name in (position, velocity):
                 add_real(self, name, Fmi2Causality.output, 0.0, "state")
