@@ -21,9 +21,11 @@ from .results import aligned_errors, tracking_pairs  # noqa: E402
 
 SNAPSHOTS = 6
 AXES = "xyz"
-STYLE = {"font.size": 11, "axes.titlesize": 11, "axes.labelsize": 11, "xtick.labelsize": 10,
-         "ytick.labelsize": 10, "legend.fontsize": 8.5, "axes.grid": True, "grid.alpha": 0.3,
-         "savefig.dpi": 200}
+# Sizes in points for figures 7–11 in wide: readable when a figure is scaled down to a page's
+# text width, and Fig. 3a (one view) at a column's.
+STYLE = {"font.size": 13, "axes.titlesize": 13, "axes.labelsize": 13, "xtick.labelsize": 12,
+         "ytick.labelsize": 12, "legend.fontsize": 10.5, "axes.grid": True, "grid.alpha": 0.3,
+         "lines.linewidth": 1.6, "savefig.dpi": 200}
 ARM_LABEL = {"arm_R": "R", "arm_L": "L"}
 ARM_COLOUR = {"arm_R": "tab:blue", "arm_L": "tab:orange"}
 
@@ -283,7 +285,7 @@ def _legend(ax, handles=None):
     handles = handles if handles is not None else ax.get_legend_handles_labels()[0]
     if handles:
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
-                  ncol=2 if len(handles) > 9 else 1, fontsize=8)
+                  ncol=2 if len(handles) > 9 else 1)
 
 
 def _history(ax, s, names, title, ylabel, scale=1.0):
@@ -292,13 +294,13 @@ def _history(ax, s, names, title, ylabel, scale=1.0):
     has_reference = False
     for name, colour in zip(names, _colours(len(names))):
         measured = np.unwrap(s[name]) if _angle(name) else s[name]
-        ax.plot(s["time"], scale * measured, lw=1.2, color=colour, label=_quantity(name))
+        ax.plot(s["time"], scale * measured, lw=1.6, color=colour, label=_quantity(name))
         if "ref." + name in s.dtype.names:
             reference = s["ref." + name]
             if _angle(name):
                 # the same branch as the measured angle: references differ from it by less than π
                 reference = measured + (reference - s[name] + np.pi) % (2 * np.pi) - np.pi
-            ax.plot(s["time"], scale * reference, "--", lw=1.0, color=colour)
+            ax.plot(s["time"], scale * reference, "--", lw=1.4, color=colour)
             has_reference = True
     handles, _ = ax.get_legend_handles_labels()
     if has_reference:
@@ -327,14 +329,19 @@ def _errors(ax, result, pairs, angles, log_scale):
         ax.set_yticks([])
         ax.grid(False)
         return
+    if log_scale:
+        # ten decades below the largest error: round-off far below it would squeeze the rest
+        largest = max(float(np.nanmax(np.abs(values))) for _, values in series)
+        if largest > 0:
+            ax.set_ylim(largest * 1e-10, largest * 3)
     for (name, values), colour in zip(series, _colours(len(series))):
         if log_scale:
             # exact zeros (at rest, before the motion) have no logarithm: left out, not clamped
             magnitude = np.abs(values)
-            ax.semilogy(s["time"], np.where(magnitude > 0, magnitude, np.nan), lw=1.0, color=colour,
+            ax.semilogy(s["time"], np.where(magnitude > 0, magnitude, np.nan), lw=1.3, color=colour,
                         label=_quantity(name))
         else:
-            ax.plot(s["time"], values, lw=1.0, color=colour, label=_quantity(name))
+            ax.plot(s["time"], values, lw=1.3, color=colour, label=_quantity(name))
     _legend(ax)
 
 
@@ -358,7 +365,7 @@ def plot_time_history(result, path, log_errors=False):
     tip_angles = [n for arm in ARMS for n in measured(f"{arm}.tip.rpy") if "ref." + n in names]
     pairs = tracking_pairs(names, result.units)
     with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(3, 2, figsize=(13.0, 10.0), sharex=True)
+        fig, axes = plt.subplots(3, 2, figsize=(14.0, 11.0), sharex=True)
         _history(axes[0, 0], s, measured("base.position"), "base position", "position [m]")
         _history(axes[0, 1], s, measured("base.rpy"), "base attitude", "angle [deg]", 180 / math.pi)
         if tips:
@@ -384,7 +391,7 @@ def plot_inputs(result, path):
     s = result.signals
     names = s.dtype.names
     with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(3, 2, figsize=(11.0, 9.0), sharex=True)
+        fig, axes = plt.subplots(3, 2, figsize=(12.0, 10.0), sharex=True)
         panels = [(axes[0, 0], "base.force", "base force", "force [N]", 1.0, lambda i: f"f{AXES[i]}"),
                   (axes[0, 1], "base.torque", "base torque about r0", "torque [N m]", 1.0, lambda i: f"τ{AXES[i]}")]
         for col, arm in enumerate(ARMS):
@@ -395,7 +402,7 @@ def plot_inputs(result, path):
         for ax, stem, title, ylabel, scale, label in panels:
             columns = [n for n in names if n.startswith(stem + "[")]
             for i, (name, colour) in enumerate(zip(columns, _colours(len(columns)))):
-                ax.plot(s["time"], scale * s[name], lw=1.1, color=colour, label=label(i))
+                ax.plot(s["time"], scale * s[name], lw=1.5, color=colour, label=label(i))
             ax.set_title(title)
             ax.set_ylabel(ylabel)
             _legend(ax)
