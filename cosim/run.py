@@ -20,7 +20,6 @@ from .results import OUTPUT_FILES, CsvSink, summary, summary_table, write_summar
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SSP = ROOT / "build" / "uvms_rac.ssp"
-RESULTS = ROOT / "results"      # where default output directories go
 
 
 class ProgressBar:
@@ -110,9 +109,9 @@ def _clear(out_dir):
 
 
 def default_out_dir(robot, parameter_set, coupling):
-    """results/<robot>-<parameter set>-<coupling>: runs of other robots, parameter sets or
-    couplings never overwrite each other."""
-    return RESULTS / f"{robot}-{parameter_set}-{coupling}"
+    """results/<robot>-<parameter set>-<coupling> under the current directory: runs of other
+    robots, parameter sets or couplings never overwrite each other."""
+    return Path.cwd() / "results" / f"{robot}-{parameter_set}-{coupling}"
 
 
 def _robot_name(ssp, plant, controller):

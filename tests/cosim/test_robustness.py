@@ -140,7 +140,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch, ssp_file, tmp_path, stream
 
 
 def test_default_output_directories_do_not_collide(capsys, monkeypatch, ssp_file, tmp_path, minimal):
-    monkeypatch.setattr(cli, "RESULTS", tmp_path / "results")
+    monkeypatch.chdir(tmp_path)
     common = [ssp_file, "--stop-time", 0.2, "--no-plots", "--quiet"]
     for extra in ([], ["--coupling", "jacobi"], ["--parameter-set", "robustness"],
                   ["--controller", minimal["controller"]]):
