@@ -418,7 +418,8 @@ def animate_motion(result, path, frames=80, fps=15):
     rows = motion_rows(s, frames)
     with plt.rc_context(dict(STYLE, **{"savefig.dpi": 90})):
         n_views = len(scene.view)
-        fig, axes = plt.subplots(1, n_views, figsize=(6.0 if n_views == 1 else 9.0, 4.5), squeeze=False)
+        fig, axes = plt.subplots(1, n_views, figsize=(6.0 if n_views == 1 else 9.0, 4.5), squeeze=False,
+                                 layout="constrained")
 
         def draw(row):
             for ax, (h, v, label) in zip(axes[0], scene.view):
