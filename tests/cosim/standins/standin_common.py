@@ -37,6 +37,16 @@ def actuator_names():
             + sum((vector(f"{arm}.tau", N_JOINTS) for arm in ARMS), []))
 
 
+def coordinates():
+    """(position name, velocity name, input name) of every coordinate: base, then the joints."""
+    pairs = []
+    for (position, _, velocity, _), force in zip(BASE_STATE, ("base.force", "base.torque")):
+        pairs += zip(vector(position), vector(velocity), vector(force))
+    for arm in ARMS:
+        pairs += zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS), vector(f"{arm}.tau", N_JOINTS))
+    return pairs
+
+
 def unit_of(name):
     """The unit of any stand-in variable, from its name (prefixes as interface.md)."""
     for prefix in ("init.", "ref.", "error.", "scenario.base."):
@@ -84,6 +94,15 @@ def arm_sigma_min(q):
     frob = sum(x * x for row in jac for x in row)
     det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0]
     return math.sqrt(max(0.0, (frob - math.sqrt(max(0.0, frob * frob - 4 * det * det))) / 2))
+
+
+def damped_step(x, v, force, mass, damping, drift, h):
+    """Exact solution of m·x'' = force − d·(x' − drift) over h."""
+    rate = damping / mass
+    v_end = drift + force / damping
+    decay = math.exp(-rate * h)
+    return (x + v_end * h + (v - v_end) * (1 - decay) / rate,
+            v_end + (v - v_end) * decay)
 
 
 def add_real(slave, name, causality, start, description):

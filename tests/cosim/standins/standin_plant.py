@@ -6,16 +6,8 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave
 
-from standin_common import add_real, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names, arm_points, vector
-
-
-def _damped_step(x, v, force, mass, damping, drift, h):
-    """Exact solution of m·x'' = force − d·(x' − drift) over h."""
-    rate = damping / mass
-    v_end = drift + force / damping
-    decay = math.exp(-rate * h)
-    return (x + v_end * h + (v - v_end) * (1 - decay) / rate,
-            v_end + (v - v_end) * decay)
+from standin_common import (add_real, coordinates, damped_step, reports_errors, ARMS, N_JOINTS, actuator_names,
+                            arm_points, vector)
 
 
 class StandinPlant(Fmi2Slave):
@@ -24,13 +16,7 @@ class StandinPlant(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = "Stand-in UVMS plant: damped double integrators on the interface"
         self.values = {}
-        # (position name, velocity name, input name) per coordinate
-        self.coordinates = []
-        for (position, _, velocity, _), force in zip(BASE_STATE, ("base.force", "base.torque")):
-            self.coordinates += zip(vector(position), vector(velocity), vector(force))
-        for arm in ARMS:
-            self.coordinates += zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS),
-                                    vector(f"{arm}.tau", N_JOINTS))
+        self.coordinates = coordinates()
         for position, velocity, _ in self.coordinates:
             for name in (position, velocity):
                 add_real(self, name, Fmi2Causality.output, 0.0, "state")
@@ -77,7 +63,7 @@ class StandinPlant(Fmi2Slave):
             drift = 0.0
             if position.startswith("base.position"):
                 drift = self.values["fluid.current" + position[len("base.position"):]]
-            self.values[position], self.values[velocity] = _damped_step(
+            self.values[position], self.values[velocity] = damped_step(
                 self.values[position], self.values[velocity], self.values[force],
                 self._inertia(position), damping, drift, step_size)
             if abs(self.values[velocity]) > self.values["limit.speed"]:
