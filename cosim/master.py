@@ -22,6 +22,7 @@ In both, the controller's step at t_k sees the plant's outputs of row k.
 import ctypes
 import hashlib
 import re
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -76,7 +77,7 @@ def sha256(path):
 
 def simulate(ssp, *, plant=None, controller=None, stop_time=None, step_size=None,
              coupling="gauss-seidel", parameter_set=None, parameters=None, progress=None,
-             on_log=None):
+             on_log=None, instances=None):
     """Run the system `ssp` (.ssp archive, SSD directory or .ssd file).
 
     plant, controller  FMU files replacing the components' sources
@@ -87,6 +88,7 @@ def simulate(ssp, *, plant=None, controller=None, stop_time=None, step_size=None
     parameters         {"component.variable": value} applied after the parameter set
     progress           called as progress(fraction done) now and then during the run
     on_log             called as on_log(component, status, message) for every FMU message
+    instances          an `InstancePool` to take the FMU instances from and give them back to
 
     Raises CosimError for everything found before the run starts; a failure during the run
     returns the rows recorded so far with `Result.error` set.
@@ -94,7 +96,8 @@ def simulate(ssp, *, plant=None, controller=None, stop_time=None, step_size=None
     if coupling not in COUPLINGS:
         raise CosimError(f"unknown coupling {coupling!r}: choose one of {', '.join(COUPLINGS)}")
     with tempfile.TemporaryDirectory(prefix="cosim-") as workdir:
-        system = read_system_structure(ssp, Path(workdir) / "ssp")
+        read = read_system_structure if instances is None else instances.system_structure
+        system = read(ssp, Path(workdir) / "ssp")
         sources, shown = _sources(system, plant=plant, controller=controller)
         start = system.start_time
         stop = system.stop_time if stop_time is None else stop_time
@@ -105,14 +108,15 @@ def simulate(ssp, *, plant=None, controller=None, stop_time=None, step_size=None
             raise CosimError(f"{system.path}: no osp:FixedStepAlgorithm baseStepSize in DefaultExperiment: give a step size")
         if not h > 0 or not stop > start:
             raise CosimError(f"the step ({h} s) must be positive and the stop time ({stop} s) after the start ({start} s)")
-        descriptions = {name: _model_description(name, sources[name], shown[name]) for name in ROLES}
+        describe = _model_description if instances is None else instances.model_description
+        descriptions = {name: describe(name, sources[name], shown[name]) for name in ROLES}
         _check_interface(system, descriptions, shown)
         values = _parameter_values(system, descriptions, parameter_set, parameters or {})
         period = _check_sampling_period(descriptions["controller"], values["controller"], h)
         n_steps = int(round((stop - start) / h))
         if abs(n_steps * h - (stop - start)) > 1e-9 * h:
             raise CosimError(f"the run from {start} s to {stop} s is not a whole number of {h} s steps")
-        loop = _Loop(system, descriptions, sources, shown, Path(workdir), values, on_log)
+        loop = _Loop(system, descriptions, sources, shown, Path(workdir), values, on_log, instances)
         wall = time.perf_counter()
         try:
             rows, error = loop.run(start, h, n_steps, coupling, progress)
@@ -273,6 +277,10 @@ class _LogHandlers:
     def remove(self, key):
         self._handlers.pop(key, None)
 
+    def rebind(self, key, handler):
+        """A reused instance keeps its key (the FMU holds it) but logs to its new run."""
+        self._handlers[key] = handler
+
     def __call__(self, environment, instance, status, category, message):
         handler = self._handlers.get(environment)
         if handler is None:
@@ -307,15 +315,19 @@ class _Slave:
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(self.callbacks))    # formats the FMU's printf-style messages
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
-        variables = {v.name: v for v in md.modelVariables}
+        self.apply(values)
+        self.outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        self.out_vrs = (fmi2ValueReference * len(self.outputs))(*[v.valueReference for v in self.outputs])
+
+    def apply(self, values):
+        """Set parameters {variable: value} (the instance is in its instantiated state)."""
+        variables = {v.name: v for v in self.md.modelVariables}
         setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                    "Enumeration": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
                    "String": self.fmu.setString}
         for variable, value in values.items():
             v = variables[variable]
             self.call(setters[v.type], [v.valueReference], [value])
-        self.outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-        self.out_vrs = (fmi2ValueReference * len(self.outputs))(*[v.valueReference for v in self.outputs])
 
     def call(self, function, *args):
         try:
@@ -348,15 +360,17 @@ class _Slave:
 
 
 class _Loop:
-    def __init__(self, system, descriptions, sources, shown, workdir, values, on_log):
+    def __init__(self, system, descriptions, sources, shown, workdir, values, on_log, instances=None):
         self.log = []
+        self.instances, self.terminated = instances, False
         self.shown = shown
         self.on_log = on_log
         self.slaves = {}
         for name in ROLES:
             try:
-                self.slaves[name] = _Slave(name, descriptions[name], sources[name], workdir,
-                                           values[name], self._log)
+                make = _Slave if instances is None else instances.slave
+                self.slaves[name] = make(name, descriptions[name], sources[name], workdir,
+                                         values[name], self._log)
             except _CallFailed as e:
                 self.free()
                 raise CosimError(self._failure(name, f"{e.function} (setting parameters)", None)) from e
@@ -443,6 +457,7 @@ class _Loop:
                     progress((k + 1) / n_steps)
             for slave in self.slaves.values():
                 slave.call(slave.fmu.terminate)
+            self.terminated = True
             return n_steps + 1, None
         except _CallFailed as e:
             if k is None:
@@ -452,5 +467,87 @@ class _Loop:
 
     def free(self):
         for slave in self.slaves.values():
-            slave.fmu.freeInstance()
-            _log_handlers.remove(slave.log_key)
+            if not (self.terminated and self.instances is not None and self.instances.keep(slave)):
+                slave.fmu.freeInstance()
+                _log_handlers.remove(slave.log_key)
+
+
+class InstancePool:
+    """FMU instances kept between runs of one process, for parameter sweeps: each FMU file
+    (by content) is extracted and instantiated once; after a run that terminated normally an
+    instance is reset (fmi2Reset, back to its start values) and the next run with the same FMU
+    takes it. An instance whose run failed, or that refuses fmi2Reset, is freed instead.
+    `simulate(..., instances=pool)`; `close()` frees what is kept."""
+
+    def __init__(self):
+        self.directory = Path(tempfile.mkdtemp(prefix="cosim-instances-"))
+        self.systems = {}               # (path, size, mtime) -> SystemStructure
+        self.digests = {}               # (path, size, mtime) -> sha256
+        self.descriptions = {}          # sha256 -> ModelDescription
+        self.idle = {}                  # (sha256, component) -> [_Slave]
+        self.instantiated = self.reused = 0
+
+    @staticmethod
+    def _identity(path):
+        path = Path(path).resolve()
+        stat = (path / "SystemStructure.ssd" if path.is_dir() else path).stat()
+        return str(path), stat.st_size, stat.st_mtime_ns
+
+    def _digest(self, file):
+        identity = self._identity(file)
+        if identity not in self.digests:
+            self.digests[identity] = sha256(file)
+        return self.digests[identity]
+
+    def system_structure(self, ssp, workdir):
+        """Read (and for an archive, extract) each system once; `workdir` is not used."""
+        if not Path(ssp).exists():
+            return read_system_structure(ssp, workdir)      # for its message
+        identity = self._identity(ssp)
+        if identity not in self.systems:
+            self.systems[identity] = read_system_structure(ssp, self.directory / f"system{len(self.systems)}")
+        return self.systems[identity]
+
+    def model_description(self, component, file, shown):
+        digest = self._digest(file)
+        if digest not in self.descriptions:
+            self.descriptions[digest] = _model_description(component, file, shown)
+        return self.descriptions[digest]
+
+    def slave(self, name, md, file, workdir, values, log):
+        key = (self._digest(file), name)
+        idle = self.idle.get(key)
+        if not idle:
+            self.instantiated += 1
+            slave = _Slave(name, md, file, self.directory / str(self.instantiated), values, log)
+            slave.pool_key = key
+            return slave
+        slave = idle.pop()
+        _log_handlers.rebind(slave.log_key, lambda status, message: log(name, status, message))
+        try:
+            slave.apply(values)
+        except _CallFailed:
+            self._discard(slave)
+            raise
+        self.reused += 1
+        return slave
+
+    def keep(self, slave):
+        """Reset `slave` for the next run; False (and nothing kept) when it cannot be."""
+        try:
+            slave.fmu.reset()
+        except Exception:       # FMICallException, or a crash-time error of a damaged FMU
+            return False
+        self.idle.setdefault(slave.pool_key, []).append(slave)
+        return True
+
+    def _discard(self, slave):
+        slave.fmu.freeInstance()
+        _log_handlers.remove(slave.log_key)
+
+    def close(self):
+        for slaves in self.idle.values():
+            for slave in slaves:
+                self._discard(slave)
+        self.idle.clear()
+        shutil.rmtree(self.directory, ignore_errors=True)
