@@ -1,0 +1,117 @@
+"""python -m cosim.sweep STUDY.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--resume]
+
+Runs every case of a study on Dask, writes sweep.csv as the cases finish, then the figures and
+a summary table. Exit codes: 0 every case ran (diverged or failed cases are results, listed in
+the table), 1 the study or the set-up is invalid, or cases were lost; 2 bad usage; 130 interrupted
+(sweep.csv keeps every finished case: --resume runs the rest).
+"""
+
+import argparse
+import math
+import shutil
+import statistics
+import sys
+from pathlib import Path
+
+from ..errors import CosimError
+from .figures import heatmap_figures, metric_figure, number, stability_overlay
+from .study import load_study
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="python -m cosim.sweep", description=__doc__.splitlines()[0])
+    p.add_argument("study", help="the study file (TOML), e.g. ssp/studies/robustness.toml")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="worker processes of the local cluster (default: the number of cores)")
+    p.add_argument("--out", help="output directory (default results/sweep-<study name>)")
+    p.add_argument("--resume", action="store_true", help="run only the cases missing from DIR/sweep.csv")
+    p.add_argument("--keep-results", action="store_true", help="also write each case's time series (DIR/cases/)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    return p
+
+
+def default_system():
+    from ..run import _build_default
+    return _build_default(quiet=True)
+
+
+def summary_table(study, rows):
+    """Per coupling: how many cases completed, diverged, failed; each metric's range over the
+    completed ones; the worst case."""
+    metrics = study.metrics or list(study.metric_units)
+    lines = []
+    for coupling in study.couplings:
+        mine = [r for r in rows if r["coupling"] == coupling]
+        counts = {s: sum(r["status"] == s for r in mine) for s in ("completed", "diverged", "failed", "lost")}
+        lines.append(f"{coupling}: {len(mine)} cases, " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
+        lines.append(f"  {'metric':<24}{'min':>12}{'median':>12}{'max':>12}  unit")
+        for m in metrics:
+            values = [number(r[m]) for r in mine if r["status"] == "completed"]
+            values = [v for v in values if math.isfinite(v)]
+            if values:
+                lines.append(f"  {m:<24}{min(values):>12.4g}{statistics.median(values):>12.4g}"
+                             f"{max(values):>12.4g}  {study.metric_units[m]}")
+        bad = [r for r in mine if r["status"] != "completed"]
+        for r in bad[:3]:
+            point = ", ".join(f"{p} = {number(r[p]):.4g}" for p in study.varied)
+            lines.append(f"  {r['status']}: {point}: {r['error'][:160]}")
+        if len(bad) > 3:
+            lines.append(f"  … and {len(bad) - 3} more not completed (sweep.csv has them all)")
+    return "\n".join(lines)
+
+
+def run(args):
+    from .driver import Progress, run_sweep
+    study = load_study(args.study, default_system)
+    ssp = study.system if study.system is not None else default_system()
+    out_dir = Path(args.out) if args.out else ROOT / "results" / f"sweep-{study.name}"
+    progress = None if args.quiet else Progress(len(study.cases))
+    try:
+        table = run_sweep(study, ssp, out_dir, scheduler=args.scheduler, workers=args.workers,
+                          resume=args.resume, keep_results=args.keep_results,
+                          on_row=None if progress is None else (lambda row, done, failed: progress(done, failed)))
+    finally:
+        if progress is not None:
+            progress.close()
+    shutil.copyfile(study.path, out_dir / "study.toml")
+    rows = [table.rows[c.key] for c in study.cases]
+    if not args.no_plots:
+        metric_figure(study, rows, out_dir / "metrics.png")
+        heatmap_figures(study, rows, out_dir, stability_overlay(study) if study.predicted_bound else None)
+    if not args.quiet:
+        print(f"{study.name}: {len(study.cases)} cases")
+        print(summary_table(study, rows))
+        print(f"results in {out_dir}")
+    lost = [r for r in rows if r["status"] == "lost"]
+    if lost:
+        raise CosimError(f"{len(lost)} case(s) got no result from their worker ({lost[0]['error']}): "
+                         "--resume runs them again")
+
+
+def main(argv=None):
+    p = parser()
+    args = p.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        p.error("--workers must be at least 1")
+    try:
+        run(args)
+    except KeyboardInterrupt:
+        print("interrupted: sweep.csv has every finished case; --resume runs the rest", file=sys.stderr)
+        return 130
+    except CosimError as e:
+        if args.debug:
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except Exception as e:      # a bug or an unforeseen failure: still one line unless --debug
+        if args.debug:
+            raise
+        print(f"error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,115 @@
+"""The client side of a sweep: the cluster, the tasks, the rows as they arrive."""
+
+import hashlib
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+from ..errors import CosimError
+from ..results import write_results
+from .engine import LOST, SweepTable, SystemPlugin, run_case, system_bytes
+
+CONNECT_TIMEOUT = 30.0      # s to reach a scheduler given with --scheduler
+WORKER_TIMEOUT = 60.0       # s to wait for its first worker
+
+
+class Progress:
+    """cases done, failed and the time left, on one line of a terminal (nothing elsewhere)."""
+
+    def __init__(self, total, stream=sys.stderr):
+        self.total, self.stream = total, stream
+        self.shown = stream.isatty()
+        self.began = time.perf_counter()
+
+    def __call__(self, done, failed):
+        if not self.shown:
+            return
+        elapsed = time.perf_counter() - self.began
+        left = elapsed / done * (self.total - done) if done else float("nan")
+        filled = int(30 * done / self.total) if self.total else 30
+        eta = f"{left:.0f} s left" if done else "…"
+        self.stream.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] {done}/{self.total} done, "
+                          f"{failed} failed, {eta}   ")
+        self.stream.flush()
+
+    def close(self):
+        if self.shown:
+            self.stream.write("\n")
+
+
+def open_client(scheduler, workers):
+    """A dask.distributed Client: on the scheduler at `scheduler`, or on a LocalCluster of
+    `workers` processes of one thread each. Returns (client, cluster or None)."""
+    from distributed import Client, LocalCluster
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as e:
+            raise CosimError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from e
+        try:
+            client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+        except TimeoutError as e:
+            client.close()
+            raise CosimError(f"the Dask scheduler at {scheduler} has no worker after {WORKER_TIMEOUT:g} s") from e
+        return client, None
+    # processes, not threads: the Python FMUs of a process share one interpreter
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, resume=False, keep_results=False,
+              on_row=None):
+    """Run the cases of `study` not yet in `out_dir`/sweep.csv; returns the table (every row of
+    the study's cases, old and new). `on_row(row, done, failed)` after each case."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = SweepTable(out_dir / "sweep.csv", study)
+    if table.path.exists():
+        if not resume:
+            raise CosimError(f"{table.path} exists: --resume to run only its missing cases, "
+                             "or choose another --out")
+        table.read()
+    todo = [c for c in study.cases if c.key not in table.rows]
+    if not todo:
+        return table
+    data = system_bytes(ssp)
+    name = "cosim-sweep-" + hashlib.sha256(data).hexdigest()[:16]
+    limits = study.divergence
+    client, cluster = open_client(scheduler, workers or os.cpu_count())
+    table.open(resume)
+    try:
+        from distributed import as_completed
+        client.register_plugin(SystemPlugin(name, data), name=name)
+        futures = {client.submit(run_case, name, case.settings(), limits, keep_results,
+                                 key=f"case-{case.key}", pure=False): case for case in todo}
+        done = sum(1 for c in study.cases if c.key in table.rows)
+        failed = sum(1 for c in study.cases if c.key in table.rows and table.rows[c.key]["status"] != "completed")
+        for future in as_completed(futures):
+            case = futures[future]
+            try:
+                row, result = future.result()
+            except Exception as e:      # the worker died or the task could not run: no result
+                row, result = {"status": LOST, "error": f"{type(e).__name__}: {e}"}, None
+            row = table.add(case, row)
+            if result is not None and len(result.signals):
+                write_results(result, _case_dir(out_dir, case))
+            done += 1
+            failed += row["status"] != "completed"
+            if on_row is not None:
+                on_row(row, done, failed)
+        client.unregister_worker_plugin(name)
+    finally:
+        table.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return table
+
+
+def _case_dir(out_dir, case):
+    directory = out_dir / "cases" / f"{case.index:05d}-{case.key}"
+    directory.mkdir(parents=True, exist_ok=True)
+    return directory
