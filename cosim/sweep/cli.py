@@ -1,4 +1,4 @@
-"""python -m cosim.sweep STUDY.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--resume]
+"""python -m cosim.sweep STUDY.toml: a parameter study on Dask (sweep.csv, figures, a summary table).
 
 Runs every case of a study on Dask, writes sweep.csv as the cases finish, then the figures and
 a summary table. Exit codes: 0 every case ran (diverged or failed cases are results, listed in
@@ -27,7 +27,7 @@ def parser():
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
     where.add_argument("--workers", type=int, metavar="N",
                        help="worker processes of the local cluster (default: the number of cores)")
-    p.add_argument("--out", help="output directory (default results/sweep-<study name>)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default results/sweep-<study name>)")
     p.add_argument("--resume", action="store_true", help="run only the cases missing from DIR/sweep.csv")
     p.add_argument("--keep-results", action="store_true", help="also write each case's time series (DIR/cases/)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -67,7 +67,10 @@ def summary_table(study, rows):
 
 
 def run(args):
-    from .driver import Progress, run_sweep
+    try:
+        from .driver import Progress, run_sweep
+    except ImportError as e:
+        raise CosimError(f"python -m cosim.sweep needs Dask ({e}): pip install 'uvms-cosim[sweep]'") from e
     study = load_study(args.study, default_system)
     ssp = study.system if study.system is not None else default_system()
     out_dir = Path(args.out) if args.out else ROOT / "results" / f"sweep-{study.name}"

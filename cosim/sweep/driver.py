@@ -55,8 +55,8 @@ def open_client(scheduler, workers):
             raise CosimError(f"the Dask scheduler at {scheduler} has no worker after {WORKER_TIMEOUT:g} s") from e
         return client, None
     # processes, not threads: the Python FMUs of a process share one interpreter
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 

@@ -70,10 +70,11 @@ def metric_figure(study, rows, path):
             ax.set_ylabel(_label(study, metric), fontsize=8)
         if i == len(metrics) - 1:
             ax.set_xlabel(_label(study, p.name))
-        ax.legend(fontsize=6, loc="best")
+        if p.log and study.design == "grid" or (i, j) == (0, 0):
+            ax.legend(fontsize=6, loc="best")
     fig.suptitle(f"{study.name}: {len(rows)} cases" + (f" — {study.description}" if study.description else ""),
                  fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -1,0 +1,100 @@
+"""Sweep throughput: cases per minute on a LocalCluster of 1 and of 2 workers, and the overhead
+per case beyond the simulation itself, as ratios measured in one run.
+
+    python benchmarks/sweep_throughput.py            # --cases 8 --stop-time 15 (the paper case)
+
+A case is the paper scenario with the added-mass scale varied slightly (every case different).
+Steady-state throughput is taken between the first and the last result, so the cluster's start
+and the workers' first instantiation are left out (they are reported apart). Overhead per case:
+the workers' busy time that is not the master's loop, i.e. (workers × elapsed − Σ loop wall
+time) / cases, which counts everything a case costs beyond stepping the FMUs (Dask, parameter
+setting, fmi2Reset, summary, the row written); compared with the loop wall time of one case.
+Also, in one process: the per-run set-up of `simulate` with an InstancePool against fresh
+instances (the cost the pool removes).
+"""
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cosim.master import InstancePool, simulate  # noqa: E402
+from cosim.run import _build_default  # noqa: E402
+from cosim.sweep.driver import run_sweep  # noqa: E402
+from cosim.sweep.study import load_study  # noqa: E402
+
+
+def study_file(directory, ssp, cases, stop_time):
+    values = ", ".join(f"{1.0 + 0.001 * i!r}" for i in range(cases))
+    path = Path(directory) / "throughput.toml"
+    path.write_text(f'system = "{ssp}"\n[fixed]\nstop_time = {stop_time!r}\n'
+                    f'[[vary]]\nname = "plant.hydro.added_mass_scale"\nvalues = [{values}]\n')
+    return path
+
+
+def sweep(study, workers, out):
+    arrivals = []
+    began = time.perf_counter()
+    table = run_sweep(study, study.system, out, workers=workers,
+                      on_row=lambda row, *_: arrivals.append(time.perf_counter()))
+    total = time.perf_counter() - began
+    rows = [table.rows[c.key] for c in study.cases]
+    assert all(r["status"] == "completed" for r in rows), [r["error"] for r in rows]
+    loop = [float(r["wall_time"]) for r in rows]
+    steady = arrivals[-1] - arrivals[0]
+    # cases finishing after the first result: workers ran them in `steady` seconds
+    later = sorted(rows, key=lambda r: float(r["case_time"]))
+    return {"total": total, "steady": steady, "per_minute": 60 * (len(rows) - 1) / steady,
+            "loop": loop, "startup": total - steady,
+            "overhead": (workers * steady - sum(loop[1:])) / (len(rows) - 1),
+            "worker_overhead": statistics.median(float(r["case_time"]) - float(r["wall_time"]) for r in later)}
+
+
+def setup_cost(ssp, runs):
+    """Median wall time of a one-step run: fresh instances against a pool's."""
+    pool = InstancePool()
+    try:
+        timings = {}
+        for label, kwargs in (("fresh", {}), ("pooled", {"instances": pool})):
+            simulate(ssp, stop_time=0.01, **kwargs)
+            samples = []
+            for _ in range(runs):
+                t = time.perf_counter()
+                simulate(ssp, stop_time=0.01, **kwargs)
+                samples.append(time.perf_counter() - t)
+            timings[label] = statistics.median(samples)
+        return timings
+    finally:
+        pool.close()
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cases", type=int, default=8, help="cases per sweep (default 8)")
+    p.add_argument("--stop-time", type=float, default=15.0, help="simulated seconds per case (default 15, the paper case)")
+    p.add_argument("--runs", type=int, default=20, help="one-step runs for the set-up cost (default 20)")
+    args = p.parse_args(argv)
+    ssp = _build_default(quiet=True)
+    with tempfile.TemporaryDirectory() as directory:
+        study = load_study(study_file(directory, ssp, args.cases, args.stop_time))
+        results = {n: sweep(study, n, Path(directory) / f"out{n}") for n in (1, 2)}
+    setup = setup_cost(ssp, args.runs)
+    case = statistics.median(results[1]["loop"])
+    print(f"{args.cases} cases of {args.stop_time:g} s simulated; loop wall time of one case {case:.3g} s (1 worker)")
+    print(f"{'workers':>8}{'cases/min':>12}{'startup [s]':>13}{'overhead/case [ms]':>20}{'of a case':>11}")
+    for n, r in results.items():
+        print(f"{n:>8}{r['per_minute']:>12.3g}{r['startup']:>13.3g}{1e3 * r['overhead']:>20.3g}"
+              f"{100 * r['overhead'] / case:>10.2g}%")
+    print(f"speed-up from 2 workers: {results[2]['per_minute'] / results[1]['per_minute']:.2f}x")
+    print(f"worker-side overhead per case (task time - loop time, median): "
+          f"{1e3 * results[1]['worker_overhead']:.3g} ms ({100 * results[1]['worker_overhead'] / case:.2g}% of a case)")
+    print(f"one-step run in one process: fresh instances {1e3 * setup['fresh']:.3g} ms, from an InstancePool "
+          f"{1e3 * setup['pooled']:.3g} ms ({setup['fresh'] / setup['pooled']:.2g}x less set-up)")
+
+
+if __name__ == "__main__":
+    main()
