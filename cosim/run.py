@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import CosimError
+from .errors import CosimError, exit_code
 from .master import COUPLINGS, simulate
 from .results import OUTPUT_FILES, summary_table, write_results, write_summary
 
@@ -134,19 +134,7 @@ def run(args):
 
 def main(argv=None):
     args = parser().parse_args(argv)
-    try:
-        run(args)
-    except CosimError as e:
-        if args.debug:
-            raise
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    except Exception as e:      # a bug or an unforeseen failure: still one line unless --debug
-        if args.debug:
-            raise
-        print(f"error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
-        return 1
-    return 0
+    return exit_code(lambda: run(args), args.debug)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from ..errors import CosimError
+from ..errors import CosimError, exit_code
 from .figures import heatmap_figures, metric_figure, number, stability_overlay
 from .study import load_study
 
@@ -103,18 +103,7 @@ def main(argv=None):
     if args.workers is not None and args.workers < 1:
         p.error("--workers must be at least 1")
     try:
-        run(args)
+        return exit_code(lambda: run(args), args.debug)
     except KeyboardInterrupt:
         print("interrupted: sweep.csv has every finished case; --resume runs the rest", file=sys.stderr)
         return 130
-    except CosimError as e:
-        if args.debug:
-            raise
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    except Exception as e:      # a bug or an unforeseen failure: still one line unless --debug
-        if args.debug:
-            raise
-        print(f"error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
-        return 1
-    return 0

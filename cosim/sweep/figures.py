@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 MARKERS = {"gauss-seidel": "o", "jacobi": "s"}
 STATUS_STYLE = {"diverged": dict(marker="x", color="tab:red"), "failed": dict(marker="+", color="black")}
@@ -39,38 +40,47 @@ def _log_axis(values):
 
 
 def metric_figure(study, rows, path):
-    """Rows of panels: one per metric, one column per varied parameter; marker per coupling.
-    On log–log panels of a grid design a power law is fitted to each series (the other
-    parameters fixed) and its exponent given in the legend."""
+    """Rows of panels: one per metric, one column per varied parameter. Marker per coupling;
+    in grid designs one colour per combination of the other parameters' values, and on log-log
+    panels a power law fitted to each such series, its exponent in the legend."""
     metrics = study.metrics or list(study.metric_units)
     params = study.parameters
-    fig, axes = plt.subplots(len(metrics), len(params), figsize=(4.2 * len(params) + 0.6, 2.6 * len(metrics) + 0.8),
+    fig, axes = plt.subplots(len(metrics), len(params), figsize=(4.4 * len(params) + 0.6, 2.6 * len(metrics) + 0.8),
                              squeeze=False, sharex="col")
     for (i, metric), (j, p) in itertools.product(enumerate(metrics), enumerate(params)):
         ax = axes[i][j]
-        y_all = [number(r[metric]) for r in rows]
-        for coupling in study.couplings:
-            mine = [r for r in rows if r["coupling"] == coupling]
-            ok = [r for r in mine if r["status"] == "completed"]
-            ax.plot([number(r[p.name]) for r in ok], [number(r[metric]) for r in ok], MARKERS.get(coupling, "^"),
-                    ms=4, alpha=0.75, label=coupling, mfc="none" if coupling == "jacobi" else None)
+        groups = _series(study, rows, p)
+        combos = list(dict.fromkeys(key[1:] for key, _, _ in groups))
+        by_combo = 1 < len(combos) <= 6
+        for k, (key, label, series) in enumerate(groups):
+            colour = f"C{combos.index(key[1:]) if by_combo else study.couplings.index(key[0])}"
+            ok = [r for r in series if r["status"] == "completed"]
+            x, y = [number(r[p.name]) for r in ok], [number(r[metric]) for r in ok]
+            fit = _power_law(x, y) if p.log and study.design == "grid" else None
+            if fit is not None:
+                xs = np.array(sorted(x))
+                ax.plot(xs, fit[1] * xs ** fit[0], "-", color=colour, lw=0.8, alpha=0.7)
+                label += f": ∝ {p.name}^{fit[0]:.2f}"
+            coupling = series[0]["coupling"]
+            ax.plot(x, y, MARKERS.get(coupling, "^"), color=colour, ms=4, alpha=0.8, label=label,
+                    mfc="none" if coupling == "jacobi" else colour)
             for status, style in STATUS_STYLE.items():
-                bad = [r for r in mine if r["status"] == status and math.isfinite(number(r[metric]))]
-                if bad:
-                    ax.plot([number(r[p.name]) for r in bad], [number(r[metric]) for r in bad], ls="none",
-                            ms=6, label=f"{status} ({coupling})", **style)
-            if p.log and study.design == "grid":
-                _power_laws(ax, study, p, metric, ok, coupling)
+                bad = [r for r in series if r["status"] == status and math.isfinite(number(r[metric]))]
+                ax.plot([number(r[p.name]) for r in bad], [number(r[metric]) for r in bad], ls="none", ms=6,
+                        label=f"{status}" if bad and k == 0 else None, **style)
         if p.log:
             ax.set_xscale("log")
-        if _log_axis(y_all):
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(NullFormatter())
+        if _log_axis([number(r[metric]) for r in rows]):
             ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
         if j == 0:
             ax.set_ylabel(_label(study, metric), fontsize=8)
         if i == len(metrics) - 1:
             ax.set_xlabel(_label(study, p.name))
-        if p.log and study.design == "grid" or (i, j) == (0, 0):
+        if (p.log and study.design == "grid") or (i, j) == (0, 0):
             ax.legend(fontsize=6, loc="best")
     fig.suptitle(f"{study.name}: {len(rows)} cases" + (f" — {study.description}" if study.description else ""),
                  fontsize=9)
@@ -79,19 +89,25 @@ def metric_figure(study, rows, path):
     plt.close(fig)
 
 
-def _power_laws(ax, study, p, metric, rows, coupling):
-    others = [q.name for q in study.parameters if q is not p]
-    series = {}
+def _series(study, rows, p):
+    """[(key, label, rows)]: per coupling, and in a grid per combination of the other
+    parameters' values; key = (coupling, *values)."""
+    others = [q.name for q in study.parameters if q is not p] if study.design == "grid" else []
+    groups = {}
     for r in rows:
-        series.setdefault(tuple(r[q] for q in others), []).append((number(r[p.name]), number(r[metric])))
-    for _, points in series.items():
-        x, y = np.array(sorted(points)).T
-        good = (x > 0) & (y > 0) & np.isfinite(y)
-        if good.sum() < 3:
-            continue
-        slope, intercept = np.polyfit(np.log(x[good]), np.log(y[good]), 1)
-        ax.plot(x, np.exp(intercept) * x ** slope, "-", lw=0.8, alpha=0.6,
-                label=f"fit ({coupling}): ∝ {p.name}^{slope:.2f}")
+        groups.setdefault((r["coupling"],) + tuple(number(r[q]) for q in others), []).append(r)
+    return [(key, ", ".join([key[0]] + [f"{q} = {v:g}" for q, v in zip(others, key[1:])]), members)
+            for key, members in sorted(groups.items())]
+
+
+def _power_law(x, y):
+    """(exponent, factor) of a least-squares fit in log-log, or None with fewer than 3 points."""
+    x, y = np.asarray(x), np.asarray(y)
+    good = (x > 0) & (y > 0) & np.isfinite(y)
+    if good.sum() < 3:
+        return None
+    slope, intercept = np.polyfit(np.log(x[good]), np.log(y[good]), 1)
+    return float(slope), float(np.exp(intercept))
 
 
 def heatmap_figures(study, rows, out_dir, boundary=None):
