@@ -75,6 +75,8 @@ def run(args):
     ssp = study.system if study.system is not None else default_system()
     out_dir = Path(args.out) if args.out else ROOT / "results" / f"sweep-{study.name}"
     progress = None if args.quiet else Progress(len(study.cases))
+    if progress is not None:
+        progress(0, 0)
     try:
         table = run_sweep(study, ssp, out_dir, scheduler=args.scheduler, workers=args.workers,
                           resume=args.resume, keep_results=args.keep_results,

@@ -76,7 +76,13 @@ def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, resume=False
     if not todo:
         return table
     data = system_bytes(ssp)
-    name = "cosim-sweep-" + hashlib.sha256(data).hexdigest()[:16]
+    digest = hashlib.sha256(data).hexdigest()
+    record = out_dir / "system.sha256"
+    if table.rows and record.is_file() and record.read_text().strip() != digest:
+        print(f"warning: {ssp} is not the system that wrote the {len(table.rows)} rows of {table.path} "
+              "(its FMUs were rebuilt?): those rows are kept as they are", file=sys.stderr)
+    record.write_text(digest + "\n")
+    name = "cosim-sweep-" + digest[:16]
     limits = study.divergence
     client, cluster = open_client(scheduler, workers or os.cpu_count())
     table.open(resume)

@@ -125,7 +125,8 @@ def heatmap_figures(study, rows, out_dir, boundary=None):
     paths = []
     errors = [m for m in (study.metrics or list(study.metric_units)) if m.endswith(".max")]
     for metric in errors:
-        fig, axes = plt.subplots(n_rows, columns, figsize=(4.6 * columns + 1.2, 3.3 * n_rows + 0.6), squeeze=False)
+        fig, axes = plt.subplots(n_rows, columns, figsize=(4.6 * columns + 1.2, 3.3 * n_rows + 0.6), squeeze=False,
+                                 layout="constrained")
         values = [number(r[metric]) for r in rows]
         finite = [v for v in values if v > 0 and math.isfinite(v)]
         norm = LogNorm(min(finite), max(finite)) if finite else None
@@ -140,7 +141,7 @@ def heatmap_figures(study, rows, out_dir, boundary=None):
             ax.set_xlabel(_label(study, x.name), fontsize=8)
             ax.set_ylabel(_label(study, y.name), fontsize=8)
         if image is not None:
-            fig.colorbar(image, ax=axes, label=_label(study, metric), shrink=0.85)
+            fig.colorbar(image, ax=axes, label=_label(study, metric), shrink=0.6)
         fig.suptitle(f"{study.name}: {metric} (× diverged, F failed)", fontsize=9)
         path = out_dir / f"heatmap_{metric}.png"
         fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -197,6 +198,6 @@ def stability_overlay(study):
                 ys += [i - 0.5, i + 0.5]
         if xs:
             ax.plot(xs, ys, "-", color="white", lw=2.2)
-            ax.plot(xs, ys, "--", color="tab:red", lw=1.4, label="predicted bound")
+            ax.plot(xs, ys, "--", color="tab:red", lw=1.4, label="predicted bound (unstable to its left)")
             ax.legend(fontsize=6, loc="upper right")
     return draw
