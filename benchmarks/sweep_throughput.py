@@ -4,11 +4,11 @@ per case beyond the simulation itself, as ratios measured in one run.
     python benchmarks/sweep_throughput.py            # --cases 8 --stop-time 15 (the paper case)
 
 A case is the paper scenario with the added-mass scale varied slightly (every case different).
-Steady-state throughput is taken between the first and the last result, so the cluster's start
-and the workers' first instantiation are left out (they are reported apart). Overhead per case:
-the workers' busy time that is not the master's loop, i.e. (workers × elapsed − Σ loop wall
-time) / cases, which counts everything a case costs beyond stepping the FMUs (Dask, parameter
-setting, fmi2Reset, summary, the row written); compared with the loop wall time of one case.
+Each sweep runs on a cluster started beforehand (its start is reported apart): the sweep's time
+includes shipping the SSP, extracting it and the first instantiation on every worker. Overhead
+per case: the workers' time that is not the master's loop, (workers × elapsed − Σ loop wall
+time) / cases — everything a case costs beyond stepping the FMUs (Dask, the SSP's extraction,
+instantiation or fmi2Reset, parameters, summary, the row written) — against one case's loop.
 Also, in one process: the per-run set-up of `simulate` with an InstancePool against fresh
 instances (the cost the pool removes).
 """
@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.master import InstancePool, simulate  # noqa: E402
 from cosim.run import _build_default  # noqa: E402
-from cosim.sweep.driver import run_sweep  # noqa: E402
+from cosim.sweep.driver import open_client, run_sweep  # noqa: E402
 from cosim.sweep.study import load_study  # noqa: E402
 
 
@@ -37,21 +37,24 @@ def study_file(directory, ssp, cases, stop_time):
 
 
 def sweep(study, workers, out):
-    arrivals = []
+    """One sweep on a LocalCluster of `workers`, started beforehand (its start timed apart)."""
+    from distributed import Client
     began = time.perf_counter()
-    table = run_sweep(study, study.system, out, workers=workers,
-                      on_row=lambda row, *_: arrivals.append(time.perf_counter()))
-    total = time.perf_counter() - began
+    _, cluster = open_client(None, workers)
+    with Client(cluster) as client:
+        client.wait_for_workers(workers)
+        startup = time.perf_counter() - began
+        began = time.perf_counter()
+        table = run_sweep(study, study.system, out, client=client)
+        elapsed = time.perf_counter() - began
+    cluster.close()
     rows = [table.rows[c.key] for c in study.cases]
     assert all(r["status"] == "completed" for r in rows), [r["error"] for r in rows]
     loop = [float(r["wall_time"]) for r in rows]
-    steady = arrivals[-1] - arrivals[0]
-    # cases finishing after the first result: workers ran them in `steady` seconds
-    later = sorted(rows, key=lambda r: float(r["case_time"]))
-    return {"total": total, "steady": steady, "per_minute": 60 * (len(rows) - 1) / steady,
-            "loop": loop, "startup": total - steady,
-            "overhead": (workers * steady - sum(loop[1:])) / (len(rows) - 1),
-            "worker_overhead": statistics.median(float(r["case_time"]) - float(r["wall_time"]) for r in later)}
+    return {"elapsed": elapsed, "startup": startup, "per_minute": 60 * len(rows) / elapsed, "loop": loop,
+            # the workers' time not spent in the master's loop, per case
+            "overhead": (workers * elapsed - sum(loop)) / len(rows),
+            "worker_overhead": statistics.median(float(r["case_time"]) - float(r["wall_time"]) for r in rows)}
 
 
 def setup_cost(ssp, runs):
@@ -85,9 +88,9 @@ def main(argv=None):
     setup = setup_cost(ssp, args.runs)
     case = statistics.median(results[1]["loop"])
     print(f"{args.cases} cases of {args.stop_time:g} s simulated; loop wall time of one case {case:.3g} s (1 worker)")
-    print(f"{'workers':>8}{'cases/min':>12}{'startup [s]':>13}{'overhead/case [ms]':>20}{'of a case':>11}")
+    print(f"{'workers':>8}{'cases/min':>12}{'cluster start [s]':>19}{'overhead/case [ms]':>20}{'of a case':>11}")
     for n, r in results.items():
-        print(f"{n:>8}{r['per_minute']:>12.3g}{r['startup']:>13.3g}{1e3 * r['overhead']:>20.3g}"
+        print(f"{n:>8}{r['per_minute']:>12.3g}{r['startup']:>19.3g}{1e3 * r['overhead']:>20.3g}"
               f"{100 * r['overhead'] / case:>10.2g}%")
     print(f"speed-up from 2 workers: {results[2]['per_minute'] / results[1]['per_minute']:.2f}x")
     print(f"worker-side overhead per case (task time - loop time, median): "

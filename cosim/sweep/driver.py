@@ -5,6 +5,7 @@ import logging
 import os
 import sys
 import time
+import uuid
 from pathlib import Path
 
 from ..errors import CosimError
@@ -60,10 +61,12 @@ def open_client(scheduler, workers):
     return Client(cluster), cluster
 
 
-def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, resume=False, keep_results=False,
-              on_row=None):
+def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, client=None, resume=False,
+              keep_results=False, on_row=None):
     """Run the cases of `study` not yet in `out_dir`/sweep.csv; returns the table (every row of
-    the study's cases, old and new). `on_row(row, done, failed)` after each case."""
+    the study's cases, old and new). `on_row(row, done, failed)` after each case. With `client`
+    (a distributed.Client) the sweep runs on its cluster and leaves it open; otherwise on
+    `scheduler`, or on a LocalCluster of `workers` processes started and closed here."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     table = SweepTable(out_dir / "sweep.csv", study)
@@ -82,9 +85,12 @@ def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, resume=False
         print(f"warning: {ssp} is not the system that wrote the {len(table.rows)} rows of {table.path} "
               "(its FMUs were rebuilt?): those rows are kept as they are", file=sys.stderr)
     record.write_text(digest + "\n")
-    name = "cosim-sweep-" + digest[:16]
+    # a name of its own: another sweep on the same cluster must not replace (tear down) this one's
+    name = f"cosim-sweep-{digest[:12]}-{uuid.uuid4().hex[:8]}"
     limits = study.divergence
-    client, cluster = open_client(scheduler, workers or os.cpu_count())
+    own = client is None
+    if own:
+        client, cluster = open_client(scheduler, workers or os.cpu_count())
     table.open(resume)
     try:
         from distributed import as_completed
@@ -109,9 +115,10 @@ def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, resume=False
         client.unregister_worker_plugin(name)
     finally:
         table.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
     return table
 
 

@@ -13,6 +13,7 @@ import shutil
 import tempfile
 import threading
 import time
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -73,7 +74,10 @@ def run_case(plugin_name, settings, limits, keep_result):
     worker = get_worker()
     plugin = worker.plugins[plugin_name]
     result = None
-    with plugin.lock:
+    with plugin.lock, warnings.catch_warnings():
+        # a diverging plant overflows in numpy: its row says so, the warnings would only flood
+        # the terminal of the sweep
+        warnings.simplefilter("ignore", RuntimeWarning)
         try:
             result = simulate(plugin.directory, instances=plugin.pool, **settings)
             row = metrics_row(result, limits)
