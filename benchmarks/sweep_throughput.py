@@ -14,6 +14,7 @@ instances (the cost the pool removes).
 """
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -92,7 +93,9 @@ def main(argv=None):
     for n, r in results.items():
         print(f"{n:>8}{r['per_minute']:>12.3g}{r['startup']:>19.3g}{1e3 * r['overhead']:>20.3g}"
               f"{100 * r['overhead'] / case:>10.2g}%")
-    print(f"speed-up from 2 workers: {results[2]['per_minute'] / results[1]['per_minute']:.2f}x")
+    print(f"speed-up from 2 workers: {results[2]['per_minute'] / results[1]['per_minute']:.2f}x; a case's loop took "
+          f"{statistics.median(results[2]['loop']) / case:.2f}x as long with 2 workers as with 1 (above 1: the "
+          f"cores were shared; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     print(f"worker-side overhead per case (task time - loop time, median): "
           f"{1e3 * results[1]['worker_overhead']:.3g} ms ({100 * results[1]['worker_overhead'] / case:.2g}% of a case)")
     print(f"one-step run in one process: fresh instances {1e3 * setup['fresh']:.3g} ms, from an InstancePool "

@@ -38,9 +38,15 @@ def test_grid_crosses_every_level_with_every_coupling(write_study):
     assert len({c.key for c in study.cases}) == len(study.cases)
 
 
-def test_latin_hypercube_puts_one_sample_in_every_stratum(write_study):
-    n = 12
-    study = load_study(write_study(f"""
+def sampled(kind, samples, seed, drag_range="[0.5, 2.0]", spacing="linear", design_first=False):
+    """A study sampling added mass 0.5…1.5 and drag; the [design] table first or last."""
+    design = f"""
+        [design]
+        kind = "{kind}"
+        samples = {samples}
+        seed = {seed}
+        """
+    body = f"""
         [fixed]
         stop_time = 1.0
         [[vary]]
@@ -48,37 +54,27 @@ def test_latin_hypercube_puts_one_sample_in_every_stratum(write_study):
         range = [0.5, 1.5]
         [[vary]]
         name = "plant.hydro.drag_scale"
-        range = [0.1, 10.0]
-        spacing = "log"
-        [design]
-        kind = "lhs"
-        samples = {n}
-        seed = 3
-        """))
+        range = {drag_range}
+        spacing = "{spacing}"
+        """
+    return design + body if design_first else body + design
+
+
+def test_latin_hypercube_puts_one_sample_in_every_stratum(write_study):
+    n = 12
+    study = load_study(write_study(sampled("lhs", n, 3, drag_range="[0.1, 10.0]", spacing="log")))
     added = np.array([c.point["plant.hydro.added_mass_scale"] for c in study.cases])
     drag = np.array([c.point["plant.hydro.drag_scale"] for c in study.cases])
     assert sorted(np.floor((added - 0.5) / 1.0 * n).astype(int)) == list(range(n))
     assert sorted(np.floor(np.log(drag / 0.1) / np.log(100.0) * n).astype(int)) == list(range(n))
 
 
-def test_keys_are_stable_and_random_designs_reproducible(write_study, tmp_path):
-    text = """
-        [fixed]
-        stop_time = 1.0
-        [[vary]]
-        name = "plant.hydro.added_mass_scale"
-        range = [0.5, 1.5]
-        [[vary]]
-        name = "plant.hydro.drag_scale"
-        range = [0.5, 2.0]
-        [design]
-        kind = "random"
-        samples = 5
-        seed = 7
-        """
-    first, second = (load_study(write_study(text, name)) for name in ("a", "b"))
+def test_keys_are_stable_and_random_designs_reproducible(write_study):
+    first = load_study(write_study(sampled("random", 5, 7), "a"))
+    second = load_study(write_study(sampled("random", 5, 7, design_first=True), "b"))
     assert [c.key for c in first.cases] == [c.key for c in second.cases]
-    other_seed = load_study(write_study(text.replace("seed = 7", "seed = 8"), "c"))
+    assert len({c.key for c in first.cases}) == 5
+    other_seed = load_study(write_study(sampled("random", 5, 8), "c"))
     assert not {c.key for c in first.cases} & {c.key for c in other_seed.cases}
 
 
