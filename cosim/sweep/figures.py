@@ -68,6 +68,9 @@ def metric_figure(study, rows, path):
                 bad = [r for r in series if r["status"] == status and math.isfinite(number(r[metric]))]
                 ax.plot([number(r[p.name]) for r in bad], [number(r[metric]) for r in bad], ls="none", ms=6,
                         label=f"{status}" if bad and k == 0 else None, **style)
+        if metric in study.limits:
+            ax.axhline(study.limits[metric], ls="--", color="tab:red", lw=1,
+                       label=f"limit {study.limits[metric]:g}" if j == 0 else None)
         if p.log:
             ax.set_xscale("log")
             ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))

@@ -92,6 +92,7 @@ class Study:
     metrics: list | None          # None: every metric
     divergence: dict              # unit ("m", "rad") -> largest tracking error still tracking
     predicted_bound: bool         # draw docs/control.md's stability bound on the heat maps
+    limits: dict                  # metric -> a level drawn across its panels (a requirement)
     cases: list = field(default_factory=list)
     metric_units: dict = field(default_factory=dict)
 
@@ -112,7 +113,7 @@ _VARY = {"name", "values", "range", "levels", "spacing"}
 _DESIGN = {"kind", "samples", "seed"}
 _METRICS = {"keep"}
 _DIVERGENCE = {"position", "angle"}
-_FIGURES = {"predicted_bound"}
+_FIGURES = {"predicted_bound", "limits"}
 
 
 def _only(path, where, table, allowed):
@@ -193,6 +194,9 @@ def load_study(path, default_system=None):
     predicted_bound = figures.get("predicted_bound", False)
     if not isinstance(predicted_bound, bool):
         _fail(path, "figures.predicted_bound", "must be true or false")
+    limits = figures.get("limits", {})
+    _only(path, "figures.limits", limits, set(limits))
+    limits = {m: _number(path, f"figures.limits.{m}", v) for m, v in limits.items()}
 
     system = raw.get("system")
     if system is not None:
@@ -211,7 +215,7 @@ def load_study(path, default_system=None):
                   system=system, couplings=couplings, stop_time=stop_time, step=step,
                   parameter_set=parameter_set, overrides=dict(overrides), parameters=[], design=kind,
                   samples=samples, seed=seed, metrics=keep, divergence=limits,
-                  predicted_bound=predicted_bound)
+                  predicted_bound=predicted_bound, limits=limits)
     ssp = system if system is not None else default_system()
     with tempfile.TemporaryDirectory(prefix="cosim-study-") as workdir:
         structure = read_system_structure(ssp, Path(workdir))
@@ -240,6 +244,9 @@ def load_study(path, default_system=None):
     for m in keep or []:
         if m not in study.metric_units:
             _fail(path, "metrics.keep", f"unknown metric {m!r} (available: {', '.join(study.metric_units)})")
+    for m in limits:
+        if m not in (keep or study.metric_units):
+            _fail(path, f"figures.limits.{m}", "not a metric the study keeps")
     study.cases = _cases(study)
     _check_cases(path, study, structure, descriptions)
     return study

@@ -123,6 +123,8 @@ def test_a_scale_sets_its_variables_and_the_step(write_study):
      "scales.s.set.controller.lambda[*: no variable"),
     ("[figures]\npredicted_bound = true\n" + BASE, "figures.predicted_bound: needs a grid whose first"),
     ("[fixed]\nstop_time = 1.0\n", "vary: give at least one [[vary]] table"),
+    (BASE + '[metrics]\nkeep = ["arm_R.tip.max"]\n[figures]\nlimits = { "arm_L.tip.max" = 1e-3 }\n',
+     "figures.limits.arm_L.tip.max: not a metric the study keeps"),
 ])
 def test_invalid_studies_are_refused_naming_the_key(write_study, text, key):
     path = write_study(text)
