@@ -9,6 +9,8 @@ includes shipping the SSP, extracting it and the first instantiation on every wo
 per case: the workers' time that is not the master's loop, (workers × elapsed − Σ loop wall
 time) / cases — everything a case costs beyond stepping the FMUs (Dask, the SSP's extraction,
 instantiation or fmi2Reset, parameters, summary, the row written) — against one case's loop.
+The workers' CPU time per case, and the share of the sweep's time they had a core, tell a
+sweep's own cost from a machine that other work keeps busy.
 Also, in one process: the per-run set-up of `simulate` with an InstancePool against fresh
 instances (the cost the pool removes).
 """
@@ -45,14 +47,17 @@ def sweep(study, workers, out):
     with Client(cluster) as client:
         client.wait_for_workers(workers)
         startup = time.perf_counter() - began
+        cpu = client.run(time.process_time)
         began = time.perf_counter()
         table = run_sweep(study, study.system, out, client=client)
         elapsed = time.perf_counter() - began
+        cpu = sum(t - cpu[w] for w, t in client.run(time.process_time).items())
     cluster.close()
     rows = [table.rows[c.key] for c in study.cases]
     assert all(r["status"] == "completed" for r in rows), [r["error"] for r in rows]
     loop = [float(r["wall_time"]) for r in rows]
     return {"elapsed": elapsed, "startup": startup, "per_minute": 60 * len(rows) / elapsed, "loop": loop,
+            "cpu": cpu / len(rows), "busy": cpu / (workers * elapsed),
             # the workers' time not spent in the master's loop, per case
             "overhead": (workers * elapsed - sum(loop)) / len(rows),
             "worker_overhead": statistics.median(float(r["case_time"]) - float(r["wall_time"]) for r in rows)}
@@ -96,6 +101,9 @@ def main(argv=None):
     print(f"speed-up from 2 workers: {results[2]['per_minute'] / results[1]['per_minute']:.2f}x; a case's loop took "
           f"{statistics.median(results[2]['loop']) / case:.2f}x as long with 2 workers as with 1 (above 1: the "
           f"cores were shared; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    print(f"CPU time of the workers per case: {results[1]['cpu']:.3g} s (1 worker), {results[2]['cpu']:.3g} s "
+          f"(2 workers); the workers had a core {100 * results[1]['busy']:.0f} % and {100 * results[2]['busy']:.0f} % "
+          "of the sweep's time")
     print(f"worker-side overhead per case (task time - loop time, median): "
           f"{1e3 * results[1]['worker_overhead']:.3g} ms ({100 * results[1]['worker_overhead'] / case:.2g}% of a case)")
     print(f"one-step run in one process: fresh instances {1e3 * setup['fresh']:.3g} ms, from an InstancePool "
