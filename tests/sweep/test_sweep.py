@@ -248,3 +248,23 @@ def test_an_unreachable_scheduler_is_one_line(small_sweep, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1 and err.startswith("error: cannot reach the Dask scheduler at tcp://127.0.0.1:")
     assert len(err.strip().splitlines()) == 1
+
+
+def test_resume_on_another_system_warns_and_keeps_the_rows(small_sweep, tmp_path, capsys):
+    study_path, out = small_sweep
+    rows = read_rows(out / "sweep.csv")
+    target = tmp_path / "resumed"
+    target.mkdir()
+    header = list(next(iter(rows.values())))
+    with open(target / "sweep.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, header)
+        writer.writeheader()
+        writer.writerows(list(rows.values())[:7])
+    (target / "system.sha256").write_text("0" * 64 + "\n")          # another system wrote them
+    study = load_study(study_path)
+    run_sweep(study, study.system, target, workers=1, resume=True)
+    err = capsys.readouterr().err
+    assert "is not the system that wrote the 7 rows" in err
+    resumed = read_rows(target / "sweep.csv")
+    assert set(resumed) == set(rows)
+    assert all(resumed[key] == rows[key] for key in list(rows)[:7])
