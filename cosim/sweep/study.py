@@ -186,17 +186,17 @@ def load_study(path, default_system=None):
         _fail(path, "metrics.keep", "must be a non-empty list of metric names")
     divergence = raw.get("divergence", {})
     _only(path, "divergence", divergence, _DIVERGENCE)
-    limits = {"m": _number(path, "divergence.position", divergence.get("position", 0.01), positive=True),
-              "rad": _number(path, "divergence.angle", divergence.get("angle", 0.1), positive=True)}
+    thresholds = {"m": _number(path, "divergence.position", divergence.get("position", 0.01), positive=True),
+                  "rad": _number(path, "divergence.angle", divergence.get("angle", 0.1), positive=True)}
 
     figures = raw.get("figures", {})
     _only(path, "figures", figures, _FIGURES)
     predicted_bound = figures.get("predicted_bound", False)
     if not isinstance(predicted_bound, bool):
         _fail(path, "figures.predicted_bound", "must be true or false")
-    limits = figures.get("limits", {})
-    _only(path, "figures.limits", limits, set(limits))
-    limits = {m: _number(path, f"figures.limits.{m}", v) for m, v in limits.items()}
+    levels = figures.get("limits", {})
+    _only(path, "figures.limits", levels, set(levels))
+    levels = {m: _number(path, f"figures.limits.{m}", v) for m, v in levels.items()}
 
     system = raw.get("system")
     if system is not None:
@@ -214,8 +214,8 @@ def load_study(path, default_system=None):
     study = Study(path=path, name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
                   system=system, couplings=couplings, stop_time=stop_time, step=step,
                   parameter_set=parameter_set, overrides=dict(overrides), parameters=[], design=kind,
-                  samples=samples, seed=seed, metrics=keep, divergence=limits,
-                  predicted_bound=predicted_bound, limits=limits)
+                  samples=samples, seed=seed, metrics=keep, divergence=thresholds,
+                  predicted_bound=predicted_bound, limits=levels)
     ssp = system if system is not None else default_system()
     with tempfile.TemporaryDirectory(prefix="cosim-study-") as workdir:
         structure = read_system_structure(ssp, Path(workdir))
@@ -244,7 +244,7 @@ def load_study(path, default_system=None):
     for m in keep or []:
         if m not in study.metric_units:
             _fail(path, "metrics.keep", f"unknown metric {m!r} (available: {', '.join(study.metric_units)})")
-    for m in limits:
+    for m in levels:
         if m not in (keep or study.metric_units):
             _fail(path, f"figures.limits.{m}", "not a metric the study keeps")
     study.cases = _cases(study)

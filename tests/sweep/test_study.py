@@ -140,3 +140,16 @@ def test_a_study_that_is_not_toml_is_refused(tmp_path):
     path.write_text("[fixed\nstop_time = 1")
     with pytest.raises(StudyError, match="not valid TOML"):
         load_study(path)
+
+
+def test_divergence_thresholds_and_figure_limits_are_separate(write_study):
+    study = load_study(write_study(BASE + """
+        [divergence]
+        position = 0.003
+        [metrics]
+        keep = ["arm_R.tip.max"]
+        [figures]
+        limits = { "arm_R.tip.max" = 0.001 }
+        """.replace("\n        ", "\n")))
+    assert study.divergence == {"m": 0.003, "rad": 0.1}
+    assert study.limits == {"arm_R.tip.max": 0.001}
