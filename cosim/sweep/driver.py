@@ -94,7 +94,8 @@ def run_sweep(study, ssp, out_dir, *, scheduler=None, workers=None, client=None,
     table.open(resume)
     try:
         from distributed import as_completed
-        client.register_plugin(SystemPlugin(name, data), name=name)
+        replacements = {role: Path(file).read_bytes() for role, file in study.replacements.items()}
+        client.register_plugin(SystemPlugin(name, data, replacements), name=name)
         futures = {client.submit(run_case, name, case.settings(), limits, keep_results,
                                  key=f"case-{case.key}", pure=False): case for case in todo}
         done = sum(1 for c in study.cases if c.key in table.rows)

@@ -47,16 +47,22 @@ def system_bytes(ssp):
 
 
 class SystemPlugin(WorkerPlugin):
-    """The system, extracted once per worker, and the worker's FMU instances."""
+    """The system, extracted once per worker, the FMUs replacing its components, and the
+    worker's FMU instances."""
 
-    def __init__(self, name, data):
-        self.name, self.data = name, data
+    def __init__(self, name, data, replacements):
+        self.name, self.data, self.replacements = name, data, replacements   # role -> FMU bytes
 
     def setup(self, worker):
         self.directory = Path(tempfile.mkdtemp(prefix="cosim-sweep-"))
+        self.system = self.directory / "system"
         with zipfile.ZipFile(io.BytesIO(self.data)) as z:
-            z.extractall(self.directory)
-        self.data = None                      # the extracted files are what is used from now on
+            z.extractall(self.system)
+        self.files = {}
+        for role, data in self.replacements.items():
+            self.files[role] = self.directory / f"{role}.fmu"
+            self.files[role].write_bytes(data)
+        self.data = self.replacements = None  # the files written are what is used from now on
         self.pool = InstancePool()
         self.lock = threading.Lock()          # one case at a time per process: FMUs share the GIL
 
@@ -79,7 +85,7 @@ def run_case(plugin_name, settings, limits, keep_result):
         # the terminal of the sweep
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            result = simulate(plugin.directory, instances=plugin.pool, **settings)
+            result = simulate(plugin.system, instances=plugin.pool, **plugin.files, **settings)
             row = metrics_row(result, limits)
         except CosimError as e:
             row = {"status": "failed", "error": str(e)}

@@ -20,7 +20,7 @@ from fmpy import read_model_description
 
 from ..errors import CosimError
 from ..interface import actuator_signals, joint_counts
-from ..master import COUPLINGS, _check_sampling_period, _parameter_values
+from ..master import COUPLINGS, ROLES, _check_interface, _check_sampling_period, _parameter_values, sha256
 from ..results import tracking_errors
 from ..ssd import read_system_structure
 
@@ -68,8 +68,10 @@ class Case:
     step: float | None
     parameter_set: str | None
     parameters: dict              # component.variable -> value, every override of the case
+    replacements: dict = field(default_factory=dict)   # role -> sha256 of the FMU replacing the SSD's
 
     def settings(self):
+        """simulate's keywords, but for the replacing FMUs: the worker knows where they are."""
         return dict(coupling=self.coupling, stop_time=self.stop_time, step_size=self.step,
                     parameter_set=self.parameter_set, parameters=self.parameters)
 
@@ -80,6 +82,7 @@ class Study:
     name: str
     description: str
     system: Path | None           # None: the default paper system
+    replacements: dict            # role ("plant", "controller") -> FMU file replacing the SSD's
     couplings: list
     stop_time: float | None
     step: float | None
@@ -107,7 +110,7 @@ def _fail(path, key, message):
 
 _TOP = {"name", "description", "system", "fixed", "scales", "vary", "design", "metrics", "divergence",
         "figures"}
-_FIXED = {"coupling", "stop_time", "step", "parameter_set", "set"}
+_FIXED = {"coupling", "stop_time", "step", "parameter_set", "set", *ROLES}
 _SCALE = {"description", "unit", "set"}
 _VARY = {"name", "values", "range", "levels", "spacing"}
 _DESIGN = {"kind", "samples", "seed"}
@@ -205,6 +208,13 @@ def load_study(path, default_system=None):
         system = (path.parent / system).resolve()
         if not system.exists():
             _fail(path, "system", f"{system} does not exist")
+    replacements = {}
+    for role in ROLES:
+        if role in fixed:
+            file = fixed[role]
+            if not isinstance(file, str) or not (path.parent / file).is_file():
+                _fail(path, f"fixed.{role}", f"{file!r} is not an FMU file (relative to the study file)")
+            replacements[role] = (path.parent / file).resolve()
     scales = raw.get("scales", {})
     _only(path, "scales", scales, set(scales))
     vary = raw.get("vary", [])
@@ -212,19 +222,27 @@ def load_study(path, default_system=None):
         _fail(path, "vary", "give at least one [[vary]] table (the parameters to vary)")
 
     study = Study(path=path, name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
-                  system=system, couplings=couplings, stop_time=stop_time, step=step,
+                  system=system, replacements=replacements, couplings=couplings, stop_time=stop_time, step=step,
                   parameter_set=parameter_set, overrides=dict(overrides), parameters=[], design=kind,
                   samples=samples, seed=seed, metrics=keep, divergence=thresholds,
                   predicted_bound=predicted_bound, limits=levels)
     ssp = system if system is not None else default_system()
     with tempfile.TemporaryDirectory(prefix="cosim-study-") as workdir:
         structure = read_system_structure(ssp, Path(workdir))
-        descriptions = {}
+        descriptions, shown = {}, {}
         for name, component in structure.components.items():
+            file = replacements.get(name, component.source)
+            shown[name] = file if name in replacements else f"{component.source_name} in {ssp}"
             try:
-                descriptions[name] = read_model_description(str(component.source))
+                descriptions[name] = read_model_description(str(file))
             except Exception as e:      # FMPy raises bare Exceptions for every kind of damage
-                raise StudyError(f"{ssp}: component {name}: cannot read FMU {component.source_name}: {e}") from e
+                where = f"{path}: fixed.{name}" if name in replacements else f"{ssp}: component {name}"
+                raise StudyError(f"{where}: cannot read FMU {shown[name]}: {e}") from e
+    if replacements:
+        try:
+            _check_interface(structure, descriptions, shown)
+        except CosimError as e:
+            raise StudyError(f"{path}: fixed.{'/'.join(replacements)}: {e}") from e
     variables = {f"{c}.{v.name}": v for c, md in descriptions.items() for v in md.modelVariables}
     for key in overrides:
         _check_variable(path, f"fixed.set.{key}", key, variables, numeric=False)
@@ -389,6 +407,7 @@ def _points(study):
 
 
 def _cases(study):
+    digests = {role: sha256(file) for role, file in study.replacements.items()}
     cases = []
     for point in _points(study):
         for coupling in study.couplings:
@@ -401,7 +420,7 @@ def _cases(study):
                         parameters[target] = coefficient * point[p.name]
             case = Case(index=len(cases), key="", point={**point, "coupling": coupling}, coupling=coupling,
                         stop_time=study.stop_time, step=step, parameter_set=study.parameter_set,
-                        parameters=parameters)
+                        parameters=parameters, replacements=digests)
             case.key = case_key(case)
             cases.append(case)
     return cases
@@ -410,9 +429,11 @@ def _cases(study):
 def case_key(case):
     """16 hex digits of a hash of the case's settings: the same case has the same key in every
     run of the study, whatever the order of its file's tables."""
-    identity = json.dumps({"settings": {k: v for k, v in case.settings().items() if k != "parameters"},
-                           "parameters": sorted((k, repr(v)) for k, v in case.parameters.items())},
-                          sort_keys=True)
+    identity = {"settings": {k: v for k, v in case.settings().items() if k != "parameters"},
+                "parameters": sorted((k, repr(v)) for k, v in case.parameters.items())}
+    if case.replacements:       # the FMUs of the system itself are not part of the key
+        identity["replacements"] = case.replacements
+    identity = json.dumps(identity, sort_keys=True)
     return hashlib.sha256(identity.encode()).hexdigest()[:16]
 
 

@@ -24,3 +24,6 @@ def write_study(system, tmp_path):
         path.write_text(f'system = "{system}"\n' + textwrap.dedent(text))
         return path
     return write
+
+
+from ..cosim.conftest import standins  # noqa: E402,F401  (the stand-in FMUs, as third-party halves)

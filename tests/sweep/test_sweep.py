@@ -268,3 +268,49 @@ def test_resume_on_another_system_warns_and_keeps_the_rows(small_sweep, tmp_path
     resumed = read_rows(target / "sweep.csv")
     assert set(resumed) == set(rows)
     assert all(resumed[key] == rows[key] for key in list(rows)[:7])
+
+
+def test_a_third_party_controller_replaces_the_systems(write_study, standins, tmp_path, capsys):
+    controller = standins["controller"]
+    study_path = write_study(f"""
+        [fixed]
+        stop_time = 0.3
+        controller = "{controller}"
+        [[vary]]
+        name = "plant.hydro.added_mass_scale"
+        values = [0.5, 1.5]
+        [divergence]                 # the stand-in is a PD law, far less exact than the RAC
+        position = 1.0
+        angle = 10.0
+        """)
+    study = load_study(study_path)
+    assert sweep(study_path, "--workers", 1, "--out", tmp_path / "out") == 0
+    rows = read_rows(tmp_path / "out" / "sweep.csv")
+    for case in study.cases:
+        run_dir = tmp_path / case.key
+        sets = [f"--set={k}={v!r}" for k, v in case.parameters.items()]
+        assert cosim_run.main([str(study.system), "--controller", str(controller), "--stop-time", "0.3", *sets,
+                               "--out", str(run_dir), "--no-plots", "--quiet"]) == 0, capsys.readouterr().err
+        summary = json.loads((run_dir / "summary.json").read_text())
+        assert summary["fmus"]["controller"]["file"] == str(controller)
+        assert rows[case.key]["status"] == "completed"
+        for group, stats in summary["tracking_error"].items():
+            assert float(rows[case.key][f"{group}.max"]) == pytest.approx(stats["max"], rel=1e-12)
+    text = study_path.read_text().split("\n", 1)[1]                  # without its system line
+    own = load_study(write_study(text.replace(f'controller = "{controller}"', ""), "own"))
+    assert not {c.key for c in own.cases} & set(rows)         # other FMUs, other cases
+
+
+def test_a_replacement_that_does_not_honour_the_interface_is_refused(write_study, system):
+    from cosim.sweep.study import StudyError
+    path = write_study(f"""
+        [fixed]
+        controller = "{system.parent / 'uvms_plant.fmu'}"
+        [[vary]]
+        name = "plant.hydro.added_mass_scale"
+        values = [0.5]
+        """)
+    with pytest.raises(StudyError) as e:
+        load_study(path)
+    first = str(e.value).splitlines()[0]
+    assert first.startswith(f"{path}: fixed.controller: component controller: FMU") and "does not honour the interface" in first
