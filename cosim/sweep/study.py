@@ -380,7 +380,7 @@ def _metrics(structure, descriptions):
                if v.causality == "output" and v.type == "Real"]
     names = ["time"] + [n for n, _ in outputs]
     empty = SimpleNamespace(signals=np.zeros(0, dtype=[(n, np.float64) for n in dict.fromkeys(names)]),
-                            units=dict(outputs))
+                            units=dict(outputs), metrics=None)
     metrics = {}
     for group, stats in tracking_errors(empty).items():
         metrics[f"{group}.rms"] = metrics[f"{group}.max"] = stats["unit"]
