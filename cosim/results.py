@@ -13,6 +13,7 @@ import json
 import math
 import re
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -193,6 +194,19 @@ class CsvSink:
     def signals(self):
         data = np.concatenate(self.kept) if self.kept else np.zeros((0, len(self.names)))
         return np.ascontiguousarray(data).view([(n, np.float64) for n in self.names]).reshape(-1)
+
+
+def write_results(result, out_dir):
+    """results.csv and summary.json of a finished `result` held in memory (e.g. one case of a
+    sweep, sent back by its worker); returns the summary."""
+    signals = result.signals
+    sink = CsvSink(Path(out_dir) / "results.csv")
+    sink.open(signals.dtype.names, result.units, len(signals))
+    sink.write(signals.view(np.float64).reshape(len(signals), -1))
+    sink.close()
+    info = summary(result)
+    write_summary(info, out_dir)
+    return info
 
 
 def write_summary(info, out_dir):

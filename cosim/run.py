@@ -15,7 +15,7 @@ import zipfile
 from pathlib import Path
 
 from . import build
-from .errors import CosimError
+from .errors import CosimError, exit_code
 from .interface import robot_name
 from .master import COUPLINGS, simulate
 from .paths import CACHE_ENV, cache_root, results_dir
@@ -196,21 +196,10 @@ def main(argv=None):
     if args.ssp and (args.robot or args.build_dir):
         p.error("--robot and --build-dir choose the default system: give them without SSP")
     try:
-        run(args)
+        return exit_code(lambda: run(args), args.debug)
     except KeyboardInterrupt:   # before or after the run: the run itself ends as `interrupted`
         print("error: interrupted", file=sys.stderr)
         return 1
-    except CosimError as e:
-        if args.debug:
-            raise
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    except Exception as e:      # a bug or an unforeseen failure: still one line unless --debug
-        if args.debug:
-            raise
-        print(f"error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
-        return 1
-    return 0
 
 
 if __name__ == "__main__":
