@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotrs
 
+from .kernel import compiled
 from .model import Data, Model
 from .rotations import matrix_from_quaternion, skew
 from .spatial import cross3, force_cross, motion_cross, skew_stack
@@ -115,8 +116,13 @@ def external_wrenches(model: Model, data: Data, V) -> np.ndarray:
 def inverse_dynamics(model: Model, data: Data, q, qd, qdd, *, kinematics: bool = True) -> np.ndarray:
     """u = M·q̈2 + b_C + f_D by recursive Newton–Euler (qdd None: the bias b_C + f_D).
 
-    Returns a view into data. kinematics=False reuses the poses of the last update_kinematics.
+    Returns a view into data. kinematics=False reuses the poses of the last update_kinematics
+    (the compiled backend recomputes them from q, which gives the same result, and leaves the
+    kinematic buffers of data as they were).
     """
+    fast = compiled(model)
+    if fast is not None:
+        return fast.inverse_dynamics(q, qd, qdd, data.tau)
     if kinematics:
         update_kinematics(model, data, q)
     S, anc = data.S, model.ancestor
@@ -167,7 +173,11 @@ def bias_forces(model: Model, data: Data, q, qd, *, kinematics: bool = True) -> 
 
 
 def forward_dynamics(model: Model, data: Data, q, qd, u) -> np.ndarray:
-    """q̈2 = M⁻¹(u − b_C − f_D) by Cholesky (never an explicit inverse). Returns a view into data."""
+    """q̈2 = M⁻¹(u − b_C − f_D) by Cholesky (never an explicit inverse). Returns a view into data
+    (with the compiled backend the other buffers of data are left as they were)."""
+    fast = compiled(model)
+    if fast is not None:
+        return fast.forward_dynamics(q, qd, u, data.qdd)
     rhs = u - inverse_dynamics(model, data, q, qd, None)
     factor, info = dpotrf(mass_matrix(model, data), lower=0, clean=0)
     if info != 0:

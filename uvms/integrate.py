@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from .dynamics import forward_dynamics
+from .dynamics import SingularMassMatrix, forward_dynamics
+from .kernel import INPUT_NOT_FINITE, compiled
 from .model import Data, Model
 from .rotations import quaternion_rate
 
@@ -78,12 +79,25 @@ class Integrator:
         if h <= 0.0:
             return y
         if self.method == "rk4":
+            fast = compiled(self.model)
+            if fast is not None:
+                return self._rk4_compiled(fast, y, u, h)
             steps = max(1, math.ceil(h / self.max_step - 1e-9))
             dt = h / steps
             for _ in range(steps):
                 self._rk4(y, u, dt)
         else:
             self._dopri5(y, u, h)
+        return y
+
+    def _rk4_compiled(self, fast, y, u, h):
+        """The same sub-steps in one kernel call (the state and inputs copied in and out)."""
+        status = fast.rk4_advance(y, u, h, self.max_step)
+        self.evaluations += 4 * max(1, math.ceil(h / self.max_step - 1e-9))
+        if status == INPUT_NOT_FINITE:
+            raise ValueError(f"integrator input u has non-finite components: {np.asarray(u).tolist()}")
+        if status > 0:
+            raise SingularMassMatrix(f"mass matrix not positive definite (Cholesky: leading minor {status})")
         return y
 
     def _rk4(self, y, u, dt):

@@ -163,8 +163,8 @@ class Model:
         # h = m·com − ρV·cob the first moment of the net weight (body frame).
         self.gravity = gravity
         self.net_weight = self.mass - rho * self.volume
-        self.weight_moment_skew = np.array([skew(h) for h in
-                                            self.mass[:, None] * self.com - rho * self.volume[:, None] * self.cob])
+        self.weight_moment = self.mass[:, None] * self.com - rho * self.volume[:, None] * self.cob
+        self.weight_moment_skew = np.array([skew(h) for h in self.weight_moment])
         self.has_drag = bool(np.any(self.drag_factor))
         self.has_current = bool(np.any(self.current))
         self.current_skew = skew(self.current).T        # ω @ current_skew = v_c × ω

@@ -117,12 +117,24 @@ def _stage_bundle(stage: Path, script: Path, bundled: dict) -> dict:
             (stage / rel / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(root / f, stage / rel / f)
         modules[name] = {"path": rel.as_posix(), "files": files, "digest": module_digest(root, files)}
+    _ship_kernel(stage / "uvms")
     # PythonFMU copies the facade script itself to resources/; it is shared by module name too.
     modules[script.stem] = {"path": ".", "files": [script.name],
                             "digest": module_digest(script.parent, [script.name])}
     record = {"id": bundle_id({name: m["digest"] for name, m in modules.items()}), "modules": modules}
     (stage / BUNDLE_FILE).write_text(json.dumps(record, indent=1))
     return record
+
+
+def _ship_kernel(bundled_uvms: Path) -> None:
+    """Compile uvms' kernel into the bundle, where the FMU finds it whatever its host; without a
+    compiler the FMU still runs (compiling on first use where it can, else on numpy), so warn."""
+    from uvms import kernel
+
+    try:
+        kernel.compile_library(bundled_uvms)
+    except kernel.KernelUnavailable as exc:
+        warnings.warn(f"the FMU will carry no compiled kernel: {exc}", stacklevel=3)
 
 
 def complete_model_description(xml: bytes, interface: Interface, direct_feedthrough: bool) -> bytes:

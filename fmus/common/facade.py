@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Boolean, Real, String
+from pythonfmu import Boolean, Fmi2Slave, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 
 BUNDLE_FILE = "bundle.json"
@@ -116,6 +116,42 @@ class Interface:
                 var.name, causality=Fmi2Causality[var.causality],
                 variability=Fmi2Variability[var.variability], initial=_INITIAL[var.causality],
                 description=var.description, getter=getter, setter=setter), nested=False)
+        real = np.array([v.kind == "Real" for v in self.variables])
+        settable = real & np.array([v.causality != "output" for v in self.variables])
+        self._real = real
+        self._settable = {False: settable,
+                          True: settable & np.array([v.variability != "fixed" for v in self.variables])}
+        # served from the value array: PythonFMU's own get_real/set_real call one Python getter or
+        # setter per variable, ~45 µs for a plant's outputs
+        slave.get_real = self.get_real
+        slave.set_real = self.set_real
+
+    def get_real(self, vrs) -> list:
+        """fmi2GetReal: the values of the value references `vrs`, which must all be Reals."""
+        try:
+            if self._real[vrs].all():
+                return self.values[vrs].tolist()
+        except IndexError:
+            pass
+        return Fmi2Slave.get_real(self._slave, vrs)   # names the offending reference
+
+    def set_real(self, vrs, values) -> None:
+        """fmi2SetReal; what may not be set (an output, a fixed parameter after initialisation, a
+        non-Real) goes the per-variable way, which refuses it by name."""
+        try:
+            if self._settable[self.initialised][vrs].all():
+                self.values[vrs] = values
+                return
+        except IndexError:
+            pass
+        slave = self._slave
+        for vr, value in zip(vrs, values):
+            var = slave.vars.get(vr)
+            if var is not None and isinstance(var, Real) and var.setter is None:
+                error = FmuError(f"{var.name} is an output: it cannot be set")
+                _report(slave, error)
+                raise error
+            Fmi2Slave.set_real(slave, [vr], [value])
 
     def _setter(self, slave, var: Variable, store):
         """`store`, refusing a fixed parameter once initialisation has built it into the model.
@@ -333,7 +369,7 @@ def fmu_state_hooks():
 def source_files(root: Path) -> list[str]:
     """The files of a package that make up its behaviour, relative to the package directory."""
     return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
-                  if p.suffix in (".py", ".toml") and "__pycache__" not in p.parts)
+                  if p.suffix in (".py", ".toml", ".c", ".h") and "__pycache__" not in p.parts)
 
 
 def module_digest(root: Path, files) -> str:

@@ -13,6 +13,7 @@ import uvms
 from fmus.common.facade import (FmuError, Interface, fmu_state_hooks, open_bundle,
                                 reports_errors)
 from uvms.integrate import Integrator
+from uvms.kernel import INPUT_NOT_FINITE, STATE_NOT_FINITE, compiled
 from uvms.rotations import matrix_from_quaternion, quaternion_from_rpy, rpy_from_matrix
 
 class UvmsPlant(Fmi2Slave):
@@ -139,22 +140,46 @@ class UvmsPlant(Fmi2Slave):
             "energy": io["energy.kinetic"],
             "momentum": io.span("momentum.linear", "momentum.angular"),
         }
+        self._compiled_step = self._compiled_publish = None
+        fast = compiled(model)
+        if fast is not None:
+            state_block = io.span("base.position", f"{self.arms[-1]}.qd")
+            arm_block = io.span(f"{self.arms[0]}.tip.position", "momentum.angular")
+            if arm_block.size == sum(6 + 3 * len(arm.links) for arm in self.robot.arms) + 7:
+                self._compiled_publish = fast.publisher(y, state_block, arm_block)
+                if self.integrator.method == "rk4":
+                    self._compiled_step = fast.plant_stepper(y, self.u, state_block, arm_block,
+                                                             self.integrator.max_step)
         self._publish()
         io.freeze()
 
     @reports_errors
     def do_step(self, current_time, step_size):
         self.interface.check_step(current_time, step_size)
+        if self._compiled_step is not None:
+            status = self._compiled_step(step_size)   # RK4 and the outputs in one kernel call
+            if status:
+                self._refuse(status, current_time, step_size)
+            return True
         np.isfinite(self.u, out=self.finite_u)
         if not self.finite_u.all():
             self.interface.require_finite(*self.input_groups)
         self.integrator.advance(self.y, self.u, step_size)
         np.isfinite(self.y, out=self.finite_y)
         if not self.finite_y.all():
-            raise FmuError(f"the state became non-finite in the step from t = {current_time!r} "
-                           f"(h = {step_size!r}): reduce solver.max_step or use solver.adaptive")
+            self._refuse(STATE_NOT_FINITE, current_time, step_size)
         self._publish()
         return True
+
+    def _refuse(self, status, current_time, step_size):
+        """The error of a step the kernel (or the numpy check) stopped with `status`."""
+        if status == INPUT_NOT_FINITE:
+            self.interface.require_finite(*self.input_groups)
+        if status == STATE_NOT_FINITE:
+            raise FmuError(f"the state became non-finite in the step from t = {current_time!r} "
+                           f"(h = {step_size!r}): reduce solver.max_step or use solver.adaptive")
+        raise uvms.SingularMassMatrix(f"mass matrix not positive definite in the step from "
+                                      f"t = {current_time!r} (Cholesky: leading minor {status})")
 
     _get_fmu_state, _set_fmu_state, _fmu_state_to_bytes, _fmu_state_from_bytes = fmu_state_hooks()
 
@@ -168,6 +193,9 @@ class UvmsPlant(Fmi2Slave):
 
     def _publish(self):
         """Write the outputs from the state (no new arrays beyond what uvms returns)."""
+        if self._compiled_publish is not None:
+            self._compiled_publish()
+            return
         model, data, q, qd, out = self.model, self.data, self.q, self.qd, self.outputs
         out["position"][:] = q[:3]
         rpy_from_matrix(matrix_from_quaternion(q[3:7], self.base_rotation), out["rpy"])

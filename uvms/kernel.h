@@ -1,0 +1,41 @@
+/* The read-only model the compiled kernel works on: pointers into the arrays of a uvms.Model
+ * (kernel.py packs them once). Field order and types must match kernel.py's ModelStruct. */
+#ifndef UVMS_KERNEL_H
+#define UVMS_KERNEL_H
+
+#define UVMS_ABI_VERSION 1
+
+/* statuses besides 0 (ok) and a Cholesky failure j > 0 (the leading minor j is not positive) */
+#define UVMS_INPUT_NOT_FINITE (-1)
+#define UVMS_STATE_NOT_FINITE (-2)
+
+typedef struct {
+    int nb, nj, n_arms, n_nodes;
+    int has_drag, has_current;
+    const int *parent;              /* nb, parent[0] = -1 */
+    const double *offset_position;  /* nj × 3: joint frame origin in its parent's frame */
+    const double *offset_rotation;  /* nj × 9: Rodrigues terms, see model.py */
+    const double *rotation_sin;     /* nj × 9 */
+    const double *rotation_cos;     /* nj × 9 */
+    const double *axis;             /* nj × 3: joint axis in its own frame */
+    const double *body_inertia;     /* 2 × nb × 36: rigid, then added, body frame about the origin */
+    const double *drag_nodes;       /* nb × n_nodes: x of each Gauss node on the body axis */
+    const double *drag_factor;      /* nb × n_nodes: −½ρ·C_d·D times the node weight */
+    const double *net_weight;       /* nb: m − ρV */
+    const double *weight_moment;    /* nb × 3: m·com − ρV·cob (body frame) */
+    const double *gravity;          /* 3 */
+    const double *current;          /* 3 */
+    const int *tip_body;            /* n_arms: last body of each arm */
+    const int *arm_first_body;      /* n_arms: first body of each arm */
+    const double *tip_offset;       /* n_arms × 3: tip in the last link's frame */
+} uvms_model;
+
+int uvms_abi_version(void);
+int uvms_forward_dynamics(const uvms_model *m, const double *q, const double *qd, const double *u, double *qdd);
+int uvms_inverse_dynamics(const uvms_model *m, const double *q, const double *qd, const double *qdd, double *tau);
+int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step);
+void uvms_publish(const uvms_model *m, const double *y, double *state_out, double *arm_out);
+int uvms_plant_step(const uvms_model *m, double *y, const double *u, double h, double max_step,
+                    double *state_out, double *arm_out);
+
+#endif

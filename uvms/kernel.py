@@ -1,0 +1,265 @@
+"""The compiled fast path: kernel.c (plain C99) built with gcc and called through ctypes.
+
+dynamics.py and integrate.py stay the readable reference, the tests' oracle and the fallback;
+the kernel computes the same equations with the same operation order where it matters, and
+agrees with them to round-off (tests/physics/test_kernel.py). Which path runs is the backend:
+
+- "auto" (the default): the kernel where it can be built or found, numpy otherwise (one warning);
+- "compiled": the kernel, or an error saying why not;
+- "numpy": the reference implementation.
+
+Set it with the environment variable UVMS_BACKEND or `set_backend`. Where the library comes from:
+first `kernel-<key>/` beside this file (an FMU ships it there, compiled when the FMU is built),
+then the cache directory ($UVMS_COSIM_CACHE, else $XDG_CACHE_HOME/uvms-cosim, else
+~/.cache/uvms-cosim), compiling into it on first use. <key> hashes the C sources and the compiler
+command, so a changed source never loads a stale library; the library is written to a temporary
+name and renamed, so parallel processes never see half a file.
+
+The kernel keeps no state between calls: every input and output is a numpy array owned by the
+caller (the FMUs' state save/restore stays exact).
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+SOURCES = ("kernel.c", "kernel.h")
+LIBRARY = "uvms_kernel.so"
+COMPILER = "gcc"
+# -fno-math-errno lets gcc inline sqrt; nothing here may reassociate or contract floating-point
+# operations (no -ffast-math, no -march=native: the library ships inside the FMUs)
+FLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared")
+BACKENDS = ("auto", "compiled", "numpy")
+ABI_VERSION = 1
+
+INPUT_NOT_FINITE = -1
+STATE_NOT_FINITE = -2
+
+_HERE = Path(__file__).resolve().parent
+_backend = os.environ.get("UVMS_BACKEND", "auto")
+_library = None          # the loaded CDLL, once
+_unavailable = None      # why the kernel cannot be had here (a message), once known
+
+
+class KernelUnavailable(RuntimeError):
+    """The compiled backend was asked for but cannot be built or loaded here."""
+
+
+def set_backend(name: str) -> str:
+    """Choose the backend for every model from now on; returns the previous one."""
+    global _backend
+    if name not in BACKENDS:
+        raise ValueError(f"backend {name!r}: choose one of {', '.join(BACKENDS)}")
+    previous, _backend = _backend, name
+    return previous
+
+
+def backend() -> str:
+    """The backend that runs now: "compiled" or "numpy" (resolving "auto")."""
+    return "numpy" if _backend == "numpy" or library() is None else "compiled"
+
+
+def key() -> str:
+    """Hash of the C sources and the compiler command: names the library's directory."""
+    digest = hashlib.sha256()
+    for name in SOURCES:
+        data = (_HERE / name).read_bytes()
+        digest.update(f"{name}:{len(data)}\n".encode())
+        digest.update(data)
+    digest.update(" ".join((COMPILER,) + FLAGS + (platform.machine(),)).encode())
+    return digest.hexdigest()[:16]
+
+
+def cache_root() -> Path:
+    if os.environ.get("UVMS_COSIM_CACHE"):
+        return Path(os.environ["UVMS_COSIM_CACHE"])
+    if os.environ.get("XDG_CACHE_HOME"):
+        return Path(os.environ["XDG_CACHE_HOME"]) / "uvms-cosim"
+    return Path.home() / ".cache" / "uvms-cosim"
+
+
+def library_path(root: Path) -> Path:
+    return Path(root) / f"kernel-{key()}" / LIBRARY
+
+
+def compile_library(root: Path) -> Path:
+    """Compile the kernel into `root`/kernel-<key>/ (atomically) unless it is there already."""
+    target = library_path(root)
+    if target.exists():
+        return target
+    if shutil.which(COMPILER) is None:
+        raise KernelUnavailable(f"no C compiler ({COMPILER}) on PATH")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".uvms_kernel_", suffix=".so", dir=target.parent)
+    os.close(fd)
+    try:
+        result = subprocess.run([COMPILER, *FLAGS, "-o", tmp, str(_HERE / "kernel.c"), "-lm"],
+                                capture_output=True, text=True)
+        if result.returncode != 0:
+            raise KernelUnavailable(f"{COMPILER} failed on {_HERE / 'kernel.c'}: {result.stderr.strip()}")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+def library():
+    """The loaded kernel, or None when it cannot be had (the reason: `unavailable_reason`)."""
+    global _library, _unavailable
+    if _library is None and _unavailable is None:
+        try:
+            _library = _load()
+        except (KernelUnavailable, OSError) as exc:
+            _unavailable = str(exc)
+            if _backend == "auto":
+                warnings.warn(f"uvms: the compiled kernel is unavailable ({exc}); using the numpy "
+                              f"implementation (about 20x slower)", RuntimeWarning, stacklevel=3)
+    return _library
+
+
+def unavailable_reason() -> str | None:
+    library()
+    return _unavailable
+
+
+def _load():
+    shipped = library_path(_HERE)
+    path = shipped if shipped.exists() else compile_library(cache_root())
+    lib = ctypes.CDLL(str(path))
+    if lib.uvms_abi_version() != ABI_VERSION:
+        raise KernelUnavailable(f"{path} has ABI {lib.uvms_abi_version()}, not {ABI_VERSION}")
+    pointer, double = ctypes.c_void_p, ctypes.c_double
+    for name, args in (("uvms_forward_dynamics", [pointer] * 5), ("uvms_inverse_dynamics", [pointer] * 5),
+                       ("uvms_rk4_advance", [pointer, pointer, pointer, double, double]),
+                       ("uvms_plant_step", [pointer, pointer, pointer, double, double, pointer, pointer]),
+                       ("uvms_publish", [pointer] * 4)):
+        function = getattr(lib, name)
+        function.argtypes = args
+        function.restype = None if name == "uvms_publish" else ctypes.c_int
+    return lib
+
+
+class _ModelStruct(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_int) for name in ("nb", "nj", "n_arms", "n_nodes", "has_drag", "has_current")] + [
+        ("parent", ctypes.c_void_p), ("offset_position", ctypes.c_void_p), ("offset_rotation", ctypes.c_void_p),
+        ("rotation_sin", ctypes.c_void_p), ("rotation_cos", ctypes.c_void_p), ("axis", ctypes.c_void_p),
+        ("body_inertia", ctypes.c_void_p), ("drag_nodes", ctypes.c_void_p), ("drag_factor", ctypes.c_void_p),
+        ("net_weight", ctypes.c_void_p), ("weight_moment", ctypes.c_void_p), ("gravity", ctypes.c_void_p),
+        ("current", ctypes.c_void_p), ("tip_body", ctypes.c_void_p), ("arm_first_body", ctypes.c_void_p),
+        ("tip_offset", ctypes.c_void_p)]
+
+
+def _address(array) -> int:
+    return array.ctypes.data
+
+
+class CompiledModel:
+    """A uvms.Model packed once for the kernel, with buffers whose addresses are taken once.
+
+    Calls copy their arguments into these buffers (cheaper than taking an array's address) and
+    the results out of them, so any float sequence works as an argument.
+    """
+
+    def __init__(self, model, lib):
+        self.lib = lib
+        nb, nj = model.n_bodies, model.n_joints
+        indices = {
+            "parent": model.parent,
+            "tip_body": [arm.bodies[-1] for arm in model.arms],
+            "arm_first_body": [arm.bodies[0] for arm in model.arms],
+        }
+        values = {
+            "offset_position": model.offset_position, "offset_rotation": model.offset_rotation,
+            "rotation_sin": model.rotation_sin, "rotation_cos": model.rotation_cos, "axis": model.axis,
+            "body_inertia": model.body_inertia, "drag_nodes": model.drag_nodes,
+            "drag_factor": model.drag_factor, "net_weight": model.net_weight,
+            "weight_moment": model.weight_moment,
+            "gravity": model.gravity, "current": model.current,
+            "tip_offset": [arm.tip_offset for arm in model.arms],
+        }
+        # kept here: the struct holds bare pointers into them
+        self._arrays = {**{k: np.ascontiguousarray(v, dtype=np.int32) for k, v in indices.items()},
+                        **{k: np.ascontiguousarray(v, dtype=float) for k, v in values.items()}}
+        self.struct = _ModelStruct(nb=nb, nj=nj, n_arms=len(model.arms), n_nodes=model.drag_nodes.shape[1],
+                                   has_drag=int(model.has_drag), has_current=int(model.has_current),
+                                   **{k: _address(a) for k, a in self._arrays.items()})
+        self.address = ctypes.addressof(self.struct)
+        self.nq, self.nv = model.nq, model.nv
+        self.q, self.qd, self.u, self.out = (np.zeros(self.nq), np.zeros(self.nv), np.zeros(self.nv),
+                                             np.zeros(self.nv))
+        self.y = np.zeros(self.nq + self.nv)
+        self._q, self._qd, self._u, self._out, self._y = (_address(a) for a in
+                                                          (self.q, self.qd, self.u, self.out, self.y))
+
+    def forward_dynamics(self, q, qd, u, out):
+        self.q[:] = q
+        self.qd[:] = qd
+        self.u[:] = u
+        info = self.lib.uvms_forward_dynamics(self.address, self._q, self._qd, self._u, self._out)
+        if info:
+            from .dynamics import SingularMassMatrix
+            raise SingularMassMatrix(f"mass matrix not positive definite (Cholesky: leading minor {info})")
+        out[:] = self.out
+        return out
+
+    def inverse_dynamics(self, q, qd, qdd, out):
+        self.q[:] = q
+        self.qd[:] = qd
+        if qdd is not None:
+            self.u[:] = qdd
+        self.lib.uvms_inverse_dynamics(self.address, self._q, self._qd,
+                                       None if qdd is None else self._u, self._out)
+        out[:] = self.out
+        return out
+
+    def rk4_advance(self, y, u, h, max_step) -> int:
+        """uvms_rk4_advance on y in place; the kernel status."""
+        self.y[:] = y
+        self.u[:] = u
+        status = self.lib.uvms_rk4_advance(self.address, self._y, self._u, h, max_step)
+        y[:] = self.y
+        return status
+
+    def plant_stepper(self, y, u, state_out, arm_out, max_step):
+        """A function h → status doing a whole plant step (RK4, then the published outputs, see
+        kernel.c uvms_plant_step) on arrays whose addresses are taken here, once."""
+        for array in (y, u, state_out, arm_out):
+            if not (array.flags.c_contiguous and array.dtype == np.float64):
+                raise ValueError("plant_stepper needs C-contiguous float64 arrays")
+        step, model = self.lib.uvms_plant_step, self.address
+        addresses = [_address(a) for a in (y, u, state_out, arm_out)]
+        y_, u_, state_, arm_ = addresses
+        self._held = (y, u, state_out, arm_out)      # the addresses stay valid while these live
+        return lambda h: step(model, y_, u_, h, max_step, state_, arm_)
+
+    def publisher(self, y, state_out, arm_out):
+        """A function () → None writing the published outputs of y (kernel.c uvms_publish)."""
+        publish, model = self.lib.uvms_publish, self.address
+        y_, state_, arm_ = (_address(a) for a in (y, state_out, arm_out))
+        self._held_publish = (y, state_out, arm_out)
+        return lambda: publish(model, y_, state_, arm_)
+
+
+def compiled(model) -> CompiledModel | None:
+    """The model packed for the kernel, or None when the numpy path is to run."""
+    if _backend == "numpy":
+        return None
+    lib = library()
+    if lib is None:
+        if _backend == "compiled":
+            raise KernelUnavailable(f"the compiled backend was requested but {_unavailable}")
+        return None
+    packed = model.__dict__.get("_compiled")
+    if packed is None:
+        packed = model._compiled = CompiledModel(model, lib)
+    return packed
