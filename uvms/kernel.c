@@ -534,3 +534,207 @@ int uvms_abi_version(void)
 {
     return UVMS_ABI_VERSION;
 }
+
+/* ------------------------------------------------------------------------ the RAC law */
+
+static const double PI = 3.14159265358979323846;
+
+static double wrap_angle(double a)                       /* to (−π, π] as rotations.wrap_angle */
+{
+    double r = fmod(PI - a, 2.0 * PI);
+    if (r < 0.0)
+        r += 2.0 * PI;
+    return PI - r;
+}
+
+/* S(ψ) of (10), row-major */
+static void rpy_rate_matrix(const double *rpy, double *S)
+{
+    double cp = cos(rpy[1]), sp = sin(rpy[1]), cy = cos(rpy[2]), sy = sin(rpy[2]);
+    S[0] = cp * cy; S[1] = -sy; S[2] = 0.0;
+    S[3] = cp * sy; S[4] = cy;  S[5] = 0.0;
+    S[6] = -sp;     S[7] = 0.0; S[8] = 1.0;
+}
+
+/* W♯·v for square W (n × n, row-major) by one-sided Jacobi SVD (Hestenes): columns of W·V are
+ * rotated until orthogonal, then W·V = U·Σ and W♯·v = Σ_i V_i·(a_i·v)/(σ_i² + μ²), a_i = σ_i·U_i.
+ * μ² as uvms.rac.pseudo_inverse_apply; *sigma_min receives σ_min(W). */
+static void damped_pseudo_inverse_apply(const double *W, int n, const double *v, double threshold,
+                                        double damping, double *out, double *sigma_min)
+{
+    double A[n][n], V[n][n], s2[n];                        /* A column-major: A[i] is column i */
+    for (int i = 0; i < n; i++)
+        for (int r = 0; r < n; r++) {
+            A[i][r] = W[n * r + i];
+            V[i][r] = (i == r);
+        }
+    for (int sweep = 0; sweep < 60; sweep++) {
+        int rotated = 0;
+        for (int i = 0; i < n - 1; i++)
+            for (int j = i + 1; j < n; j++) {
+                double alpha = 0.0, beta = 0.0, gamma = 0.0;
+                for (int r = 0; r < n; r++) {
+                    alpha += A[i][r] * A[i][r];
+                    beta += A[j][r] * A[j][r];
+                    gamma += A[i][r] * A[j][r];
+                }
+                if (fabs(gamma) <= 1e-16 * sqrt(alpha * beta) || gamma == 0.0)
+                    continue;
+                rotated = 1;
+                double zeta = (beta - alpha) / (2.0 * gamma);
+                double t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                double c = 1.0 / sqrt(1.0 + t * t), s = c * t;
+                for (int r = 0; r < n; r++) {
+                    double ai = A[i][r], aj = A[j][r], vi = V[i][r], vj = V[j][r];
+                    A[i][r] = c * ai - s * aj;
+                    A[j][r] = s * ai + c * aj;
+                    V[i][r] = c * vi - s * vj;
+                    V[j][r] = s * vi + c * vj;
+                }
+            }
+        if (!rotated)
+            break;
+    }
+    double smallest = INFINITY;
+    for (int i = 0; i < n; i++) {
+        double sum = 0.0;
+        for (int r = 0; r < n; r++)
+            sum += A[i][r] * A[i][r];
+        s2[i] = sum;
+        if (sqrt(sum) < smallest)
+            smallest = sqrt(sum);
+    }
+    *sigma_min = smallest;
+    double mu2 = 0.0;
+    if (smallest < threshold)
+        mu2 = damping * damping * (1.0 - (smallest / threshold) * (smallest / threshold));
+    memset(out, 0, n * sizeof(double));
+    for (int i = 0; i < n; i++) {
+        double proj = 0.0;
+        for (int r = 0; r < n; r++)
+            proj += A[i][r] * v[r];
+        double g = proj / (s2[i] + mu2);
+        for (int r = 0; r < n; r++)
+            out[r] += V[i][r] * g;
+    }
+}
+
+/* One sample of uvms.rac.rac_step (eqs. (12)–(15) and (9)); the law's memory W_prev, e_x_prev
+ * is the caller's, updated here; `first` marks the first sample (no k − 1). reference: the rows
+ * x_d(k−1), x_d(k), x_d(k+1). Returns 0, or UVMS_NOT_SQUARE when m ≠ nv. */
+int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const double *qd,
+                  const double *reference, int first, double *W, double *W_prev, double *e_x_prev,
+                  double *x, double *e_x, double *u, double *sigma_min)
+{
+    int n = r->m, nv = 6 + m->nj;
+    if (n != nv)
+        return UVMS_NOT_SQUARE;
+    KINEMATICS_BUFFERS(m);
+    update_kinematics(m, q, &k);
+    double S0e[n][n], angle[n];
+    memset(S0e, 0, sizeof(S0e));
+    memset(W, 0, n * nv * sizeof(double));
+    for (int e = 0; e < 6; e++) {
+        W[nv * e + e] = 1.0;
+        angle[e] = e >= 3;
+    }
+    memcpy(x, k.p, 3 * sizeof(double));
+    rpy_from_matrix(k.R, x + 3);
+    double rate[9];
+    rpy_rate_matrix(x + 3, rate);
+    for (int a = 0; a < 3; a++) {
+        S0e[a][a] = 1.0;
+        for (int b = 0; b < 3; b++)
+            S0e[3 + a][3 + b] = rate[3 * a + b];
+    }
+    for (int arm = 0; arm < m->n_arms; arm++) {
+        int tip = m->tip_body[arm], first_body = m->arm_first_body[arm];
+        const double *R = k.R + 9 * tip;
+        double pose[6], t[3], Se[6][6];
+        mat3_vec(R, m->tip_offset + 3 * arm, t);
+        for (int e = 0; e < 3; e++)
+            pose[e] = t[e] + k.p[3 * tip + e];
+        rpy_from_matrix(R, pose + 3);
+        memset(Se, 0, sizeof(Se));
+        for (int e = 0; e < 3; e++)
+            Se[e][e] = 1.0;
+        rpy_rate_matrix(pose + 3, rate);
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                Se[3 + a][3 + b] = rate[3 * a + b];
+        double d[3], P[9];
+        for (int e = 0; e < 3; e++)
+            d[e] = pose[e] - k.p[e];
+        skew(d, P);
+        int row0 = r->arm_rows[arm], count = r->arm_rows[arm + 1] - row0;
+        for (int s = 0; s < count; s++) {
+            int c = r->selection[row0 - 6 + s], row = row0 + s;
+            double *Wr = W + nv * row;
+            x[row] = pose[c];
+            angle[row] = c >= 3;
+            /* A = [[E, −p̃], [0, E]] with p = p_e − p0 */
+            for (int e = 0; e < 6; e++)
+                Wr[e] = 0.0;
+            if (c < 3) {
+                Wr[c] = 1.0;
+                for (int e = 0; e < 3; e++)
+                    Wr[3 + e] = -P[3 * c + e];
+            } else {
+                Wr[c] = 1.0;
+            }
+            for (int b = first_body; b <= tip; b++) {        /* B = [k × (p_e − p_b); k] */
+                const double *axis = k.S + 6 * (b - 1);
+                double arm_vec[3], kc[3];
+                for (int e = 0; e < 3; e++)
+                    arm_vec[e] = pose[e] - k.p[3 * b + e];
+                cross(axis, arm_vec, kc);
+                Wr[6 + b - 1] = c < 3 ? kc[c] : axis[c - 3];
+            }
+            for (int s2 = 0; s2 < count; s2++)
+                S0e[row][row0 + s2] = Se[c][r->selection[row0 - 6 + s2]];
+        }
+    }
+    if (first) {
+        memcpy(W_prev, W, n * nv * sizeof(double));
+        memset(e_x_prev, 0, n * sizeof(double));
+    }
+    const double *xd_prev = reference, *xd = reference + n, *xd_next = reference + 2 * n;
+    double dx[n], nu_d[n], nu_d_next[n], rhs[n], alpha[n];
+    for (int i = 0; i < n; i++) {
+        e_x[i] = xd[i] - x[i];
+        if (angle[i])
+            e_x[i] = wrap_angle(e_x[i]);
+    }
+    for (int pass = 0; pass < 2; pass++) {                   /* (15) at k, and at k + 1 with S_0e(k) */
+        const double *from = pass ? xd : xd_prev, *to = pass ? xd_next : xd, *err = pass ? e_x : e_x_prev;
+        double *target = pass ? nu_d_next : nu_d;
+        for (int i = 0; i < n; i++) {
+            dx[i] = to[i] - from[i];
+            if (angle[i])
+                dx[i] = wrap_angle(dx[i]);
+            dx[i] += r->gam[i] * err[i];
+        }
+        for (int i = 0; i < n; i++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++)
+                s += S0e[i][j] * dx[j];
+            target[i] = s / r->T;
+        }
+    }
+    for (int i = 0; i < n; i++) {                            /* (13), (14) */
+        double nu = 0.0, change = 0.0;
+        for (int j = 0; j < nv; j++) {
+            nu += W[nv * i + j] * qd[j];
+            change += (W[nv * i + j] - W_prev[nv * i + j]) * qd[j];
+        }
+        double f = change * (-1.0 / r->T);
+        rhs[i] = nu_d_next[i] - nu_d[i] + r->lam[i] * (nu_d[i] - nu) + r->T * f;
+    }
+    damped_pseudo_inverse_apply(W, n, rhs, r->sigma_threshold, r->damping, alpha, sigma_min);
+    for (int i = 0; i < n; i++)
+        alpha[i] /= r->T;
+    inverse_dynamics(m, q, qd, alpha, &k, u);
+    memcpy(W_prev, W, n * nv * sizeof(double));
+    memcpy(e_x_prev, e_x, n * sizeof(double));
+    return 0;
+}

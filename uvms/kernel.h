@@ -8,6 +8,7 @@
 /* statuses besides 0 (ok) and a Cholesky failure j > 0 (the leading minor j is not positive) */
 #define UVMS_INPUT_NOT_FINITE (-1)
 #define UVMS_STATE_NOT_FINITE (-2)
+#define UVMS_NOT_SQUARE (-3)
 
 typedef struct {
     int nb, nj, n_arms, n_nodes;
@@ -30,7 +31,19 @@ typedef struct {
     const double *tip_offset;       /* n_arms × 3: tip in the last link's frame */
 } uvms_model;
 
+/* The RAC law's constants (uvms.rac.Rac) for a square task space, m = nv. */
+typedef struct {
+    int m;
+    const int *selection;       /* per arm, its task components (0..5 of x y z roll pitch yaw), concatenated */
+    const int *arm_rows;        /* n_arms + 1: first task row of each arm, then m */
+    const double *lam, *gam;    /* m */
+    double T, sigma_threshold, damping;
+} uvms_rac;
+
 int uvms_abi_version(void);
+int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const double *qd,
+                  const double *reference, int first, double *W, double *W_prev, double *e_x_prev,
+                  double *x, double *e_x, double *u, double *sigma_min);
 int uvms_forward_dynamics(const uvms_model *m, const double *q, const double *qd, const double *u, double *qdd);
 int uvms_inverse_dynamics(const uvms_model *m, const double *q, const double *qd, const double *qdd, double *tau);
 int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step);

@@ -142,7 +142,8 @@ def _load():
     for name, args in (("uvms_forward_dynamics", [pointer] * 5), ("uvms_inverse_dynamics", [pointer] * 5),
                        ("uvms_rk4_advance", [pointer, pointer, pointer, double, double]),
                        ("uvms_plant_step", [pointer, pointer, pointer, double, double, pointer, pointer]),
-                       ("uvms_publish", [pointer] * 4)):
+                       ("uvms_publish", [pointer] * 4),
+                       ("uvms_rac_step", [pointer] * 5 + [ctypes.c_int] + [pointer] * 7)):
         function = getattr(lib, name)
         function.argtypes = args
         function.restype = None if name == "uvms_publish" else ctypes.c_int
@@ -157,6 +158,12 @@ class _ModelStruct(ctypes.Structure):
         ("net_weight", ctypes.c_void_p), ("weight_moment", ctypes.c_void_p), ("gravity", ctypes.c_void_p),
         ("current", ctypes.c_void_p), ("tip_body", ctypes.c_void_p), ("arm_first_body", ctypes.c_void_p),
         ("tip_offset", ctypes.c_void_p)]
+
+
+class _RacStruct(ctypes.Structure):
+    _fields_ = [("m", ctypes.c_int), ("selection", ctypes.c_void_p), ("arm_rows", ctypes.c_void_p),
+                ("lam", ctypes.c_void_p), ("gam", ctypes.c_void_p), ("T", ctypes.c_double),
+                ("sigma_threshold", ctypes.c_double), ("damping", ctypes.c_double)]
 
 
 def _address(array) -> int:
@@ -248,6 +255,53 @@ class CompiledModel:
         y_, state_, arm_ = (_address(a) for a in (y, state_out, arm_out))
         self._held_publish = (y, state_out, arm_out)
         return lambda: publish(model, y_, state_, arm_)
+
+
+class CompiledRac:
+    """A uvms.rac.Rac packed once for the kernel's RAC sample (square task spaces, m = nv)."""
+
+    def __init__(self, rac, model: CompiledModel):
+        self.model = model
+        task = rac.task
+        self._arrays = {
+            "selection": np.ascontiguousarray(np.concatenate([np.zeros(0, int)] + list(task.selection)),
+                                              dtype=np.int32),
+            "arm_rows": np.array([r.start for r in task.rows] + [task.m], dtype=np.int32),
+            "lam": np.ascontiguousarray(rac.lam, dtype=float), "gam": np.ascontiguousarray(rac.gam, dtype=float),
+        }
+        self.struct = _RacStruct(m=task.m, T=rac.T, sigma_threshold=rac.sigma_threshold, damping=rac.damping,
+                                 **{k: _address(a) for k, a in self._arrays.items()})
+        self.address = ctypes.addressof(self.struct)
+        self.reference = np.zeros((3, task.m))
+        self.sigma_min = np.zeros(1)
+        self._reference, self._sigma_min = _address(self.reference), _address(self.sigma_min)
+
+    def step(self, state, q, qd, reference) -> None:
+        """One sample on the buffers of `state` (a uvms.rac.RacState), see kernel.c uvms_rac_step."""
+        fast = self.model
+        fast.q[:] = q
+        fast.qd[:] = qd
+        self.reference[:] = reference
+        addresses = state.__dict__.get("_kernel_addresses")
+        if addresses is None:
+            addresses = state._kernel_addresses = [_address(a) for a in
+                                                   (state.W, state.W_prev, state.e_x_prev, state.x,
+                                                    state.e_x, state.u)]
+        fast.lib.uvms_rac_step(fast.address, self.address, fast._q, fast._qd, self._reference,
+                               int(state.k == 0), *addresses, self._sigma_min)
+        state.sigma_min = float(self.sigma_min[0])
+
+
+def compiled_rac(rac) -> CompiledRac | None:
+    """The RAC law packed for the kernel, or None when the numpy path is to run (the numpy
+    backend, or a task space that is not square)."""
+    fast = compiled(rac.model)
+    if fast is None or rac.task.m != rac.model.nv:
+        return None
+    packed = rac.__dict__.get("_compiled")
+    if packed is None or packed.model is not fast:
+        packed = rac._compiled = CompiledRac(rac, fast)
+    return packed
 
 
 def compiled(model) -> CompiledModel | None:

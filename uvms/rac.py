@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from .kernel import compiled_rac
 from .dynamics import inverse_dynamics, tip_jacobians, update_kinematics
 from .model import Data, Model
 from .rotations import rpy_from_matrix, rpy_rate_matrix, wrap_angle
@@ -158,6 +159,11 @@ def rac_step(rac: Rac, state: RacState, q, qd, reference) -> np.ndarray:
 
     Returns a view into state (valid until the next call).
     """
+    fast = compiled_rac(rac)
+    if fast is not None:
+        fast.step(state, q, qd, reference)
+        state.k += 1
+        return state.u
     T, task = rac.T, rac.task
     xd_prev, xd, xd_next = reference
     update_kinematics(rac.model, state.data, q)
