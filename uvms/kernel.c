@@ -624,15 +624,15 @@ static void damped_pseudo_inverse_apply(const double *W, int n, const double *v,
  * x_d(k−1), x_d(k), x_d(k+1). Returns 0, or UVMS_NOT_SQUARE when m ≠ nv. */
 int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const double *qd,
                   const double *reference, int first, double *W, double *W_prev, double *e_x_prev,
-                  double *x, double *e_x, double *u, double *sigma_min)
+                  double *x, double *e_x, double *u, double *sigma_min, uvms_rac_signals *out)
 {
     int n = r->m, nv = 6 + m->nj;
     if (n != nv)
         return UVMS_NOT_SQUARE;
     KINEMATICS_BUFFERS(m);
     update_kinematics(m, q, &k);
-    double S0e[n][n], angle[n];
-    memset(S0e, 0, sizeof(S0e));
+    double (*S0e)[n] = (double (*)[n])out->S0e, angle[n];
+    memset(S0e, 0, n * n * sizeof(double));
     memset(W, 0, n * nv * sizeof(double));
     for (int e = 0; e < 6; e++) {
         W[nv * e + e] = 1.0;
@@ -699,7 +699,8 @@ int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const
         memset(e_x_prev, 0, n * sizeof(double));
     }
     const double *xd_prev = reference, *xd = reference + n, *xd_next = reference + 2 * n;
-    double dx[n], nu_d[n], nu_d_next[n], rhs[n], alpha[n];
+    double dx[n], *nu_d = out->nu_d, *nu_d_next = out->nu_d_next, *e_nu = out->e_nu, *nu = out->nu,
+        *f = out->f, *rhs = out->rhs, *alpha = out->alpha_d;
     for (int i = 0; i < n; i++) {
         e_x[i] = xd[i] - x[i];
         if (angle[i])
@@ -722,13 +723,15 @@ int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const
         }
     }
     for (int i = 0; i < n; i++) {                            /* (13), (14) */
-        double nu = 0.0, change = 0.0;
+        double velocity = 0.0, change = 0.0;
         for (int j = 0; j < nv; j++) {
-            nu += W[nv * i + j] * qd[j];
+            velocity += W[nv * i + j] * qd[j];
             change += (W[nv * i + j] - W_prev[nv * i + j]) * qd[j];
         }
-        double f = change * (-1.0 / r->T);
-        rhs[i] = nu_d_next[i] - nu_d[i] + r->lam[i] * (nu_d[i] - nu) + r->T * f;
+        nu[i] = velocity;
+        e_nu[i] = nu_d[i] - velocity;
+        f[i] = change * (-1.0 / r->T);
+        rhs[i] = nu_d_next[i] - nu_d[i] + r->lam[i] * e_nu[i] + r->T * f[i];
     }
     damped_pseudo_inverse_apply(W, n, rhs, r->sigma_threshold, r->damping, alpha, sigma_min);
     for (int i = 0; i < n; i++)

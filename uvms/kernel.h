@@ -3,7 +3,7 @@
 #ifndef UVMS_KERNEL_H
 #define UVMS_KERNEL_H
 
-#define UVMS_ABI_VERSION 1
+#define UVMS_ABI_VERSION 2
 
 /* statuses besides 0 (ok) and a Cholesky failure j > 0 (the leading minor j is not positive) */
 #define UVMS_INPUT_NOT_FINITE (-1)
@@ -40,10 +40,16 @@ typedef struct {
     double T, sigma_threshold, damping;
 } uvms_rac;
 
+/* The law's intermediate signals, written for inspection (uvms.rac.RacState's buffers). */
+typedef struct {
+    double *S0e;                /* m × m */
+    double *nu, *nu_d, *nu_d_next, *e_nu, *f, *rhs, *alpha_d;   /* m each (alpha_d: nv) */
+} uvms_rac_signals;
+
 int uvms_abi_version(void);
 int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const double *qd,
                   const double *reference, int first, double *W, double *W_prev, double *e_x_prev,
-                  double *x, double *e_x, double *u, double *sigma_min);
+                  double *x, double *e_x, double *u, double *sigma_min, uvms_rac_signals *out);
 int uvms_forward_dynamics(const uvms_model *m, const double *q, const double *qd, const double *u, double *qdd);
 int uvms_inverse_dynamics(const uvms_model *m, const double *q, const double *qd, const double *qdd, double *tau);
 int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step);

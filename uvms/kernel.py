@@ -39,7 +39,7 @@ COMPILER = "gcc"
 # operations (no -ffast-math, no -march=native: the library ships inside the FMUs)
 FLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared")
 BACKENDS = ("auto", "compiled", "numpy")
-ABI_VERSION = 1
+ABI_VERSION = 2
 
 INPUT_NOT_FINITE = -1
 STATE_NOT_FINITE = -2
@@ -143,7 +143,7 @@ def _load():
                        ("uvms_rk4_advance", [pointer, pointer, pointer, double, double]),
                        ("uvms_plant_step", [pointer, pointer, pointer, double, double, pointer, pointer]),
                        ("uvms_publish", [pointer] * 4),
-                       ("uvms_rac_step", [pointer] * 5 + [ctypes.c_int] + [pointer] * 7)):
+                       ("uvms_rac_step", [pointer] * 5 + [ctypes.c_int] + [pointer] * 8)):
         function = getattr(lib, name)
         function.argtypes = args
         function.restype = None if name == "uvms_publish" else ctypes.c_int
@@ -164,6 +164,11 @@ class _RacStruct(ctypes.Structure):
     _fields_ = [("m", ctypes.c_int), ("selection", ctypes.c_void_p), ("arm_rows", ctypes.c_void_p),
                 ("lam", ctypes.c_void_p), ("gam", ctypes.c_void_p), ("T", ctypes.c_double),
                 ("sigma_threshold", ctypes.c_double), ("damping", ctypes.c_double)]
+
+
+class _RacSignals(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_void_p) for name in
+                ("S0e", "nu", "nu_d", "nu_d_next", "e_nu", "f", "rhs", "alpha_d")]
 
 
 def _address(array) -> int:
@@ -284,11 +289,14 @@ class CompiledRac:
         self.reference[:] = reference
         addresses = state.__dict__.get("_kernel_addresses")
         if addresses is None:
-            addresses = state._kernel_addresses = [_address(a) for a in
-                                                   (state.W, state.W_prev, state.e_x_prev, state.x,
-                                                    state.e_x, state.u)]
+            signals = _RacSignals(*(_address(a) for a in (state.S0e, state.nu, state.nu_d, state.nu_d_next,
+                                                          state.e_nu, state.f, state.rhs, state.alpha_d)))
+            addresses = state._kernel_addresses = [_address(a) for a in (state.W, state.W_prev, state.e_x_prev,
+                                                                         state.x, state.e_x, state.u)]
+            addresses += [self._sigma_min, ctypes.addressof(signals)]
+            state._kernel_signals = signals         # the struct its address points to
         fast.lib.uvms_rac_step(fast.address, self.address, fast._q, fast._qd, self._reference,
-                               int(state.k == 0), *addresses, self._sigma_min)
+                               int(state.k == 0), *addresses)
         state.sigma_min = float(self.sigma_min[0])
 
 
