@@ -4,6 +4,8 @@ import pytest
 import uvms
 from uvms.rotations import quaternion_from_rpy
 
+from tests.backends import backend  # noqa: F401  (every physics test runs on both backends)
+
 ROBOTS = ("paper", "dual_6dof")
 
 

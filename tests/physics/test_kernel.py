@@ -1,0 +1,174 @@
+"""The compiled kernel against the numpy reference: same answers to round-off, on random states
+of both robots with the fluid's terms switched on and off; and how the library is found."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uvms
+from uvms import kernel
+from uvms.integrate import Integrator
+from uvms.rac import Rac, RacState, rac_step
+from uvms.rotations import matrix_from_quaternion, rpy_from_matrix
+
+from .conftest import ROBOTS, make, random_state
+
+ROOT = Path(__file__).resolve().parents[2]
+RTOL = 1e-12
+FLUIDS = {
+    "vacuum": dict(density=0.0),
+    "water": dict(),
+    "current": dict(current=(0.3, -0.2, 0.1)),
+    "no drag, current": dict(drag_scale=0.0, current=(0.2, 0.0, 0.0)),
+    "no added mass, current": dict(added_mass_scale=0.0, current=(0.0, 0.1, -0.2)),
+}
+
+
+def both(function):
+    """function() on the numpy backend, then on the compiled one (what it returns, as arrays)."""
+    results = []
+    for name in ("numpy", "compiled"):
+        previous = kernel.set_backend(name)
+        try:
+            results.append([np.array(r, dtype=float) for r in function()])
+        finally:
+            kernel.set_backend(previous)
+    return results
+
+
+def assert_close(reference, fast, rtol=RTOL):
+    for r, f in zip(reference, fast):
+        assert np.linalg.norm(f - r) <= rtol * np.linalg.norm(r), (r, f)
+
+
+@pytest.fixture(autouse=True)
+def backend():
+    """Overrides the directory's both-backends fixture: these tests compare the two themselves."""
+    previous = kernel.set_backend("compiled")
+    if kernel.library() is None:
+        pytest.fail(f"the compiled kernel is unavailable: {kernel.unavailable_reason()}")
+    yield "compiled"
+    kernel.set_backend(previous)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("fluid", FLUIDS)
+def test_dynamics_agree(robot, fluid, rng):
+    model, data = make(robot, **FLUIDS[fluid])
+    for _ in range(20):
+        q, qd = random_state(model, rng)
+        u, qdd = rng.normal(size=model.nv) * 20.0, rng.normal(size=model.nv)
+        reference, fast = both(lambda: (uvms.bias_forces(model, data, q, qd).copy(),   # views into data
+                                        uvms.inverse_dynamics(model, data, q, qd, qdd).copy(),
+                                        uvms.forward_dynamics(model, data, q, qd, u).copy()))
+        assert_close(reference[:2], fast[:2])
+        # The accelerations of two backward-stable Cholesky solves differ by up to cond(M)·eps
+        # (cond ~ 4e5 for dual_6dof: a heavy base, light links); the generalised forces they
+        # imply, M·q̈2, agree to round-off.
+        kernel.set_backend("numpy")
+        M = uvms.mass_matrix(model, data, q)
+        rhs = u - uvms.bias_forces(model, data, q, qd)
+        assert np.linalg.norm(M @ (fast[2] - reference[2])) <= RTOL * np.linalg.norm(rhs)
+        if robot == "paper":
+            assert_close(reference[2:], fast[2:])
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("fluid", ("water", "current"))
+def test_rk4_and_outputs_agree(robot, fluid, rng):
+    """One second of RK4 (two sub-steps per 0.01 s), then everything the plant publishes."""
+    model, _ = make(robot, **FLUIDS[fluid])
+    q, qd = random_state(model, rng, speed=0.2)
+    y0, u = np.concatenate([q, qd]), rng.normal(size=model.nv) * 5.0
+
+    def run():
+        y = y0.copy()
+        integrator = Integrator(model, method="rk4", max_step=0.005)
+        for _ in range(100):
+            integrator.advance(y, u, 0.01)
+        return (y,)
+
+    (reference,), (fast,) = both(run)
+    # a trajectory amplifies round-off like the solves do: compare to 1e-10 after 100 steps
+    assert np.linalg.norm(fast - reference) <= 1e-10 * np.linalg.norm(reference)
+
+    n_out = sum(6 + 3 * len(arm.bodies) for arm in model.arms) + 7
+    state_out, arm_out = np.zeros(12 + 2 * model.n_joints), np.zeros(n_out)
+    kernel.compiled(model).publisher(fast, state_out, arm_out)()
+    data = uvms.Data(model)
+    kernel.set_backend("numpy")
+    q, qd = fast[:model.nq], fast[model.nq:]
+    energy, momentum = uvms.energy_and_momentum(model, data, q, qd)
+    expected_arms = []
+    for a, arm in enumerate(model.arms):
+        expected_arms += [data.tip_position[a], rpy_from_matrix(data.tip_rotation[a])]
+        expected_arms += [data.p[b] for b in arm.bodies]
+    expected = np.concatenate([q[:3], rpy_from_matrix(matrix_from_quaternion(q[3:7])), qd[:6], q[7:], qd[6:]])
+    assert_close([expected], [state_out])
+    assert_close([np.concatenate(expected_arms)], [arm_out[:-7]])
+    assert arm_out[-7] == pytest.approx(energy, rel=RTOL)
+    assert_close([momentum], [arm_out[-6:]])
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("threshold", (0.04, 10.0))   # 10: the damped inverse at every sample
+def test_rac_samples_agree(robot, threshold, rng):
+    model, _ = make(robot, current=(0.1, 0.0, 0.05))
+    rac = Rac(model, 0.01, 0.4, 0.2, sigma_threshold=threshold)
+    q, qd = random_state(model, rng, speed=0.2)
+    references = rng.normal(size=(4, 3, rac.task.m)) * 0.1
+
+    def run():
+        state, rows = RacState(rac), []
+        for reference in references:
+            u = rac_step(rac, state, q, qd, reference)
+            rows.append((u.copy(), state.x.copy(), state.e_x.copy(), state.e_nu.copy(),
+                         state.W_prev.copy(), [state.sigma_min]))
+        return [np.concatenate([np.ravel(v) for v in row]) for row in rows]
+
+    for reference, fast in zip(*both(run)):
+        assert_close([reference], [fast])
+
+
+def test_library_is_compiled_into_the_cache_keyed_by_its_sources(tmp_path):
+    """A fresh cache: the kernel is compiled into <cache>/kernel-<key>/ and loads from there."""
+    script = ("from uvms import kernel; import sys; lib = kernel.library();"
+              "print(kernel.backend(), kernel.library_path(kernel.cache_root()))")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT,
+                            env={**os.environ, "UVMS_COSIM_CACHE": str(tmp_path), "PYTHONPATH": str(ROOT)})
+    assert result.returncode == 0, result.stderr
+    backend, path = result.stdout.split()
+    assert backend == "compiled"
+    assert Path(path).is_file() and Path(path).parent.name == f"kernel-{kernel.key()}"
+    assert Path(path).is_relative_to(tmp_path)
+    assert not list(Path(path).parent.glob(".uvms_kernel_*"))   # no temporary file left
+
+
+def test_without_a_compiler_numpy_runs_with_one_warning(tmp_path):
+    script = ("import warnings, numpy as np, uvms; warnings.simplefilter('always');"
+              "from uvms import kernel;"
+              "model = uvms.Model(uvms.load_robot('paper')); data = uvms.Data(model);"
+              "q = np.r_[0, 0, 0, 1, 0, 0, 0, 0.1, 0.2, 0.3, 0.4];"
+              "uvms.forward_dynamics(model, data, q, np.zeros(10), np.zeros(10));"
+              "uvms.forward_dynamics(model, data, q, np.zeros(10), np.zeros(10));"
+              "print(kernel.backend())")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT,
+                            env={**os.environ, "UVMS_COSIM_CACHE": str(tmp_path), "PATH": str(tmp_path),
+                                 "PYTHONPATH": str(ROOT)})
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["numpy"]
+    assert result.stderr.count("compiled kernel is unavailable") == 1
+    assert "no C compiler" in result.stderr
+
+
+def test_requested_compiled_backend_says_why_it_is_missing(tmp_path):
+    script = ("import uvms, numpy as np; from uvms import kernel; model = uvms.Model(uvms.load_robot('paper'));"
+              "kernel.compiled(model)")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT,
+                            env={**os.environ, "UVMS_COSIM_CACHE": str(tmp_path), "PATH": str(tmp_path),
+                                 "PYTHONPATH": str(ROOT), "UVMS_BACKEND": "compiled"})
+    assert result.returncode != 0
+    assert "KernelUnavailable: the compiled backend was requested but no C compiler (gcc) on PATH" in result.stderr
