@@ -57,9 +57,21 @@ def summary(result):
     }
 
 
+def write_signals_csv(path, signals):
+    """The CSV FMPy's write_csv writes (quoted header, each value as its shortest round-trip
+    text), for a table of float64 columns; FMPy's formats value by value, ~20× slower."""
+    names = signals.dtype.names
+    if any(signals.dtype[n] != np.float64 for n in names):
+        return write_csv(path, signals)
+    table = np.ascontiguousarray(signals).view((np.float64, len(names))).reshape(len(signals), len(names))
+    with open(path, "w") as f:
+        f.write(",".join(f'"{n}"' for n in names) + "\n")
+        f.writelines(",".join(map(repr, row)) + "\n" for row in table.tolist())
+
+
 def write_results(result, out_dir):
     """results.csv and summary.json in `out_dir`; returns the summary."""
-    write_csv(out_dir / "results.csv", result.signals)
+    write_signals_csv(out_dir / "results.csv", result.signals)
     info = summary(result)
     write_summary(info, out_dir)
     return info

@@ -1,0 +1,265 @@
+"""Speed of every layer, before (numpy backend) and after (compiled kernel), beside its anchors.
+
+    python -m benchmarks [--quick] [--skip-run]
+
+Everything is measured in this one run (the machine is shared: compare ratios, not µs across
+runs); each figure is the best of several repetitions. Anchors: Pinocchio's `aba` on the rigid
+part of the same tree (`pip install pin`), MuJoCo on the paper robot built from its robot file
+with MuJoCo's ellipsoid fluid model (`pip install ".[benchmark]"`); missing anchors are left out.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+import uvms
+from uvms import kernel
+from uvms.integrate import Integrator
+from uvms.rac import Rac, RacState, rac_step
+from uvms.rotations import quaternion_from_rpy
+
+from .robots import arm_robot, mujoco_model
+
+ROOT = Path(__file__).resolve().parents[1]
+BACKENDS = ("numpy", "compiled")
+
+
+def best(function, number, repeat=5) -> float:
+    """µs per call, the best of `repeat` runs of `number` calls."""
+    return min(timeit.repeat(function, number=number, repeat=repeat)) / number * 1e6
+
+
+def on(backend, function, *args):
+    previous = kernel.set_backend(backend)
+    try:
+        return function(*args)
+    finally:
+        kernel.set_backend(previous)
+
+
+def random_state(model, rng):
+    q = np.concatenate([rng.normal(size=3) * 0.3, quaternion_from_rpy(rng.normal(size=3) * 0.5),
+                        rng.normal(size=model.n_joints) * 0.5])
+    return q, rng.normal(size=model.nv) * 0.3
+
+
+def forward_dynamics_rows(scale):
+    """µs per forward-dynamics evaluation with hydrodynamics (and a current)."""
+    rng = np.random.default_rng(0)
+    robots = [("paper", uvms.load_robot("paper")), ("dual_6dof", uvms.load_robot("dual_6dof"))]
+    robots += [(f"2 arms x {n} joints", arm_robot(n)) for n in (2, 4, 6, 8)]
+    rows = []
+    for name, robot in robots:
+        model = uvms.Model(robot, uvms.Environment(current=(0.2, 0.0, 0.05)))
+        data = uvms.Data(model)
+        q, qd = random_state(model, rng)
+        u = rng.normal(size=model.nv)
+        row = {"robot": name, "joints": model.n_joints}
+        for backend in BACKENDS:
+            row[backend] = on(backend, best, lambda: uvms.forward_dynamics(model, data, q, qd, u),
+                              int(200 * scale) if backend == "numpy" else int(5000 * scale))
+        row["pinocchio"] = pinocchio_aba(robot, rng, int(20000 * scale))
+        rows.append(row)
+    return rows
+
+
+def pinocchio_aba(robot, rng, number):
+    try:
+        import pinocchio as pin
+        from uvms.pinocchio_bridge import pinocchio_configuration, pinocchio_model
+    except ImportError:
+        return None
+    model = uvms.Model(robot, uvms.Environment(density=0.0))
+    pm = pinocchio_model(model)
+    pd = pm.createData()
+    q, _ = random_state(model, rng)
+    q = pinocchio_configuration(model, q)
+    v, tau = rng.normal(size=model.nv), rng.normal(size=model.nv)
+    return best(lambda: pin.aba(pm, pd, q, v, tau), number)
+
+
+def mujoco_rows(scale):
+    """mj_forward, and two RK4 steps of 5 ms (= one 0.01 s plant step), on the paper robot."""
+    try:
+        import mujoco
+    except ImportError:
+        return None
+    model = mujoco_model(uvms.load_robot("paper"))
+    data = mujoco.MjData(model)
+    data.qvel[:] = np.random.default_rng(1).normal(size=model.nv) * 0.3
+    forward = best(lambda: mujoco.mj_forward(model, data), int(20000 * scale))
+
+    def two_steps():
+        mujoco.mj_step(model, data)
+        mujoco.mj_step(model, data)
+    return {"mj_forward": forward, "two RK4 steps of 5 ms": best(two_steps, int(5000 * scale))}
+
+
+class FmuBench:
+    """The built FMUs driven through FMPy as the master drives them (inputs set, doStep, every
+    Real output read), in this process, so that the backend switch reaches them."""
+
+    def __init__(self, build_dir: Path):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        self.slaves = {}
+        for name in ("uvms_plant", "rac_controller"):
+            path = build_dir / f"{name}.fmu"
+            md = read_model_description(str(path))
+            unzipped = extract(str(path))
+            self.slaves[name] = (md, unzipped, FMU2Slave)
+
+    def run(self, name, steps):
+        md, unzipped, FMU2Slave = self.slaves[name]
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        inputs = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+        outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        values = fmu.getReal(inputs) if name == "rac_controller" else [0.0] * len(inputs)
+        state = {"t": 0.0}
+        if name == "rac_controller":   # the plant's initial pose as the measurement
+            plant_md = self.slaves["uvms_plant"][0]
+            start = {v.name: float(v.start) for v in plant_md.modelVariables if v.name.startswith("init.")}
+            by_name = {v.valueReference: v.name for v in md.modelVariables}
+            values = [start.get(f"init.{by_name[vr]}", 0.0) for vr in inputs]
+
+        def step():
+            fmu.setReal(inputs, values)
+            fmu.doStep(currentCommunicationPoint=state["t"], communicationStepSize=0.01)
+            fmu.getReal(outputs)
+            state["t"] += 0.01
+        result = best(step, steps, repeat=3)
+        fmu.terminate()
+        fmu.freeInstance()
+        return result
+
+
+def direct_loop(steps):
+    """The closed loop with plant and controller called directly (uvms, no FMI): s per run."""
+    from uvms.trajectory import scenario_trajectory
+    model = uvms.Model(uvms.load_robot("paper"))
+    rac = Rac(model, 0.01, 0.4, 0.2)
+    state = RacState(rac)
+    integrator = Integrator(model, method="rk4", max_step=0.005)
+    y = np.zeros(model.nq + model.nv)
+    y[3] = 1.0
+    y[7:model.nq] = np.concatenate([arm.home for arm in model.robot.arms])
+    q, qd = y[:model.nq], y[model.nq:]
+    trajectory = scenario_trajectory(rac, state, "paper", q, duration=10.0, scale=1.0)
+    start = time.perf_counter()
+    for k in range(steps):
+        integrator.advance(y, rac_step(rac, state, q, qd, trajectory.samples(k)), 0.01)
+    return time.perf_counter() - start
+
+
+def master_loop(build_dir: Path, steps):
+    """The same loop through both FMUs and the master (cosim.master.simulate): s in its loop."""
+    from cosim.master import simulate
+    result = simulate(build_dir / "uvms_rac.ssp", stop_time=steps * 0.01)
+    return result.wall_time
+
+
+def cosim_run(backend):
+    """`python -m cosim.run --no-plots` in a fresh process: its real-time factor, whole wall time."""
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cosim.run", "--no-plots", "--quiet", "--out", out],
+                       cwd=ROOT, check=True, env={**os.environ, "UVMS_BACKEND": backend},
+                       capture_output=True)
+        wall = time.perf_counter() - start
+        summary = json.loads((Path(out) / "summary.json").read_text())
+    return summary["real_time_factor"], wall
+
+
+def table(title, header, rows):
+    print(f"\n{title}")
+    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) for i, h in enumerate(header)]
+    print("  " + "  ".join(str(h).rjust(w) for h, w in zip(header, widths)))
+    for r in rows:
+        print("  " + "  ".join(str(c).rjust(w) for c, w in zip(r, widths)))
+
+
+def us(value):
+    return "-" if value is None else f"{value:.1f}"
+
+
+def ratio(a, b):
+    return "-" if a is None or b is None else f"{a / b:.2f}"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions (noisier)")
+    parser.add_argument("--skip-run", action="store_true", help="leave out the cosim.run timings")
+    args = parser.parse_args(argv)
+    scale = 0.2 if args.quick else 1.0
+    if kernel.library() is None:
+        sys.exit(f"benchmarks: the compiled kernel is unavailable: {kernel.unavailable_reason()}")
+    subprocess.run([sys.executable, "-m", "cosim.build"], cwd=ROOT, check=True, capture_output=True)
+    build_dir = ROOT / "build"
+
+    mj = mujoco_rows(scale)
+    fd = forward_dynamics_rows(scale)
+    anchor = mj["mj_forward"] if mj else None
+    table("Forward dynamics with hydrodynamics and a current, µs per call from Python",
+          ["robot", "joints", "numpy (before)", "compiled (after)", "speed-up", "pinocchio aba",
+           "after / aba", "after / mj_forward"],
+          [[r["robot"], r["joints"], us(r["numpy"]), us(r["compiled"]), ratio(r["numpy"], r["compiled"]),
+            us(r["pinocchio"]), ratio(r["compiled"], r["pinocchio"]),
+            ratio(r["compiled"], anchor) if r["robot"] == "paper" else ""] for r in fd])
+    if mj:
+        print(f"  MuJoCo (paper robot, ellipsoid fluid model): mj_forward {mj['mj_forward']:.1f} µs, "
+              f"two RK4 steps of 5 ms {mj['two RK4 steps of 5 ms']:.1f} µs")
+    else:
+        print("  MuJoCo not installed (pip install '.[benchmark]'): no MuJoCo anchor")
+
+    fmus = FmuBench(build_dir)
+    steps = int(1000 * scale)
+    step_rows = []
+    for name in ("uvms_plant", "rac_controller"):
+        before, after = (on(b, fmus.run, name, steps) for b in BACKENDS)
+        anchor = mj["two RK4 steps of 5 ms"] if mj and name == "uvms_plant" else None
+        step_rows.append([name, us(before), us(after), ratio(before, after), us(anchor), ratio(after, anchor)])
+    table("FMU doStep of 0.01 s through FMPy (inputs set, step, all Real outputs read), µs",
+          ["FMU", "numpy (before)", "compiled (after)", "speed-up", "MuJoCo 2 x RK4 5 ms", "after / MuJoCo"],
+          step_rows)
+
+    loop_steps = int(1500 * scale)
+    loop_rows = []
+    for backend in BACKENDS:
+        direct = on(backend, direct_loop, loop_steps)
+        master = on(backend, master_loop, build_dir, loop_steps)
+        loop_rows.append([backend, f"{direct / loop_steps * 1e6:.0f}", f"{master / loop_steps * 1e6:.0f}",
+                          ratio(master, direct), f"{loop_steps * 0.01 / master:.0f}"])
+    table(f"Closed loop, paper scenario, {loop_steps} steps of 0.01 s: µs per step",
+          ["backend", "direct (uvms)", "through FMUs + master", "FMI overhead factor", "real-time factor"],
+          loop_rows)
+    if mj:
+        per_step = float(loop_rows[1][2])
+        print(f"  through FMUs, after: {per_step / mj['two RK4 steps of 5 ms']:.2f} x MuJoCo's plant-only "
+              f"cost per step")
+
+    if not args.skip_run:
+        run_rows = []
+        for backend in BACKENDS:
+            rtf, wall = cosim_run(backend)
+            run_rows.append([backend, f"{rtf:.0f}", f"{wall:.2f}"])
+        table("python -m cosim.run --no-plots (15 s simulated, build up to date)",
+              ["backend", "real-time factor", "whole wall time, s"], run_rows)
+
+
+if __name__ == "__main__":
+    main()
