@@ -17,7 +17,6 @@ as products with the constant ancestor matrix.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotrs
 
 from .kernel import compiled
 from .model import Data, Model
@@ -178,6 +177,9 @@ def forward_dynamics(model: Model, data: Data, q, qd, u) -> np.ndarray:
     fast = compiled(model)
     if fast is not None:
         return fast.forward_dynamics(q, qd, u, data.qdd)
+    # imported here: scipy costs ~0.15 s of start-up to every process and FMU on the compiled path
+    from scipy.linalg.lapack import dpotrf, dpotrs
+
     rhs = u - inverse_dynamics(model, data, q, qd, None)
     factor, info = dpotrf(mass_matrix(model, data), lower=0, clean=0)
     if info != 0:

@@ -121,29 +121,44 @@ class Interface:
         self._real = real
         self._settable = {False: settable,
                           True: settable & np.array([v.variability != "fixed" for v in self.variables])}
+        self._indices = {}      # see _access
         # served from the value array: PythonFMU's own get_real/set_real call one Python getter or
         # setter per variable, ~45 µs for a plant's outputs
         slave.get_real = self.get_real
         slave.set_real = self.set_real
 
+    def _access(self, vrs):
+        """(index array, readable as Reals, settable before, settable after initialisation) of a
+        list of value references (index None if one is out of range); cached, as a host passes
+        the same lists at every step."""
+        key = tuple(vrs)
+        access = self._indices.get(key)
+        if access is None:
+            if len(self._indices) > 256:
+                self._indices.clear()
+            index = np.array(key, dtype=np.intp)
+            if np.all((index >= 0) & (index < len(self.variables))):
+                access = (index, bool(self._real[index].all()), bool(self._settable[False][index].all()),
+                          bool(self._settable[True][index].all()))
+            else:
+                access = (None, False, False, False)
+            self._indices[key] = access
+        return access
+
     def get_real(self, vrs) -> list:
         """fmi2GetReal: the values of the value references `vrs`, which must all be Reals."""
-        try:
-            if self._real[vrs].all():
-                return self.values[vrs].tolist()
-        except IndexError:
-            pass
+        index, readable, _, _ = self._access(vrs)
+        if readable:
+            return self.values.take(index).tolist()
         return Fmi2Slave.get_real(self._slave, vrs)   # names the offending reference
 
     def set_real(self, vrs, values) -> None:
         """fmi2SetReal; what may not be set (an output, a fixed parameter after initialisation, a
         non-Real) goes the per-variable way, which refuses it by name."""
-        try:
-            if self._settable[self.initialised][vrs].all():
-                self.values[vrs] = values
-                return
-        except IndexError:
-            pass
+        index, _, before, after = self._access(vrs)
+        if after or (before and not self.initialised):
+            self.values[index] = values
+            return
         slave = self._slave
         for vr, value in zip(vrs, values):
             var = slave.vars.get(vr)

@@ -143,6 +143,7 @@ class RacController(Fmi2Slave):
             "twist": io.span("base.velocity", "base.angular_velocity"),
             "q": io.span(f"{first}.q", f"{last}.q"),
             "qd": io.span(f"{first}.qd", f"{last}.qd"),
+            "all": io.span("base.position", f"{last}.qd"),
         }
         names = self.task.names
         self.ref_in = io.span(f"ref_in.{names[0]}", f"ref_in.{names[-1]}")
@@ -197,8 +198,7 @@ class RacController(Fmi2Slave):
 
     def _sample(self, k):
         io, s = self.interface, self.sensors
-        if not (np.isfinite(s["pose"]).all() and np.isfinite(s["twist"]).all()
-                and np.isfinite(s["q"]).all() and np.isfinite(s["qd"]).all()):
+        if not np.isfinite(s["all"]).all():
             io.require_finite(*self.sensor_groups)
         q, qd = self.q, self.qd
         q[:3] = s["pose"][:3]
