@@ -98,3 +98,33 @@ def test_non_finite_input_is_refused_at_the_step(plant, capsys):
         plant.fmu.doStep(0.01, 0.01)
     assert refused.value.status in REFUSED
     assert "arm_L.tau[2] = nan is not finite" in capsys.readouterr().out
+
+
+def test_compiled_and_numpy_backends_publish_the_same_outputs(plant_dir):
+    """The FMU on the compiled kernel (one call per step) and on the numpy reference: every
+    output after 50 steps, with inputs and a current, to what 50 steps of round-off allow."""
+    from uvms import kernel
+
+    outputs = {}
+    for backend in ("numpy", "compiled"):
+        previous = kernel.set_backend(backend)
+        try:
+            plant = Plant(plant_dir, f"backend_{backend}")
+            plant.initialise({"fluid.current[1]": 0.2, "init.base.rpy[2]": 0.3, "init.arm_L.qd[1]": 0.5})
+            plant.set({"arm_R.tau[1]": 2.0, "base.force[3]": 3.0, "base.torque[2]": -1.0})
+            for k in range(50):
+                plant.fmu.doStep(k * 0.01, 0.01)
+            outputs[backend] = np.array(plant.get(*plant.names("output")))
+            plant.close()
+        finally:
+            kernel.set_backend(previous)
+    assert np.abs(outputs["numpy"]).max() > 0.1
+    assert not np.array_equal(outputs["compiled"], outputs["numpy"])   # two paths did run
+    assert np.abs(outputs["compiled"] - outputs["numpy"]).max() <= 1e-10 * np.abs(outputs["numpy"]).max()
+
+
+def test_setting_an_output_is_refused_by_name(plant, capsys):
+    plant.initialise()
+    with pytest.raises(FMICallException):
+        plant.set({"energy.kinetic": 1.0})
+    assert "energy.kinetic is an output: it cannot be set" in capsys.readouterr().out
