@@ -7,6 +7,7 @@ so a reference always starts where the plant is (formulation §7).
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -31,10 +32,13 @@ class Trajectory:
             raise ValueError(f"sampling period T = {T!r} must be > 0")
         self.times, self.values, self.T = times, values, T
         self.window = np.zeros((3, values.shape[1]))
+        # for the controller's every sample: the times as floats, each segment's change
+        self._time_list = times.tolist()
+        self._changes = np.diff(values, axis=0)
 
     def at(self, t: float, out) -> np.ndarray:
-        times, values = self.times, self.values
-        i = int(np.searchsorted(times, t, side="right")) - 1
+        times, values = self._time_list, self.values
+        i = bisect.bisect_right(times, t) - 1
         if i < 0:
             out[:] = values[0]
         elif i >= len(times) - 1:
@@ -42,8 +46,7 @@ class Trajectory:
         else:
             s = (t - times[i]) / (times[i + 1] - times[i])
             blend = s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
-            np.subtract(values[i + 1], values[i], out=out)
-            out *= blend
+            np.multiply(self._changes[i], blend, out=out)
             out += values[i]
         return out
 
