@@ -578,7 +578,9 @@ static void damped_pseudo_inverse_apply(const double *W, int n, const double *v,
                     beta += A[j][r] * A[j][r];
                     gamma += A[i][r] * A[j][r];
                 }
-                if (fabs(gamma) <= 1e-16 * sqrt(alpha * beta) || gamma == 0.0)
+                /* orthogonal to ~5 eps: the singular values are then exact to round-off; a
+                 * tighter test only adds sweeps that rounding undoes */
+                if (fabs(gamma) <= 1e-15 * sqrt(alpha * beta) || gamma == 0.0)
                     continue;
                 rotated = 1;
                 double zeta = (beta - alpha) / (2.0 * gamma);

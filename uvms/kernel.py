@@ -37,7 +37,7 @@ LIBRARY = "uvms_kernel.so"
 COMPILER = "gcc"
 # -fno-math-errno lets gcc inline sqrt; nothing here may reassociate or contract floating-point
 # operations (no -ffast-math, no -march=native: the library ships inside the FMUs)
-FLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared")
+FLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared")
 BACKENDS = ("auto", "compiled", "numpy")
 ABI_VERSION = 2
 
