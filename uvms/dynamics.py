@@ -121,7 +121,7 @@ def inverse_dynamics(model: Model, data: Data, q, qd, qdd, *, kinematics: bool =
     """
     fast = compiled(model)
     if fast is not None:
-        return fast.inverse_dynamics(q, qd, qdd, data.tau)
+        return fast.inverse_dynamics(data, q, qd, qdd)
     if kinematics:
         update_kinematics(model, data, q)
     S, anc = data.S, model.ancestor
@@ -176,7 +176,7 @@ def forward_dynamics(model: Model, data: Data, q, qd, u) -> np.ndarray:
     (with the compiled backend the other buffers of data are left as they were)."""
     fast = compiled(model)
     if fast is not None:
-        return fast.forward_dynamics(q, qd, u, data.qdd)
+        return fast.forward_dynamics(data, q, qd, u)
     # imported here: scipy costs ~0.15 s of start-up to every process and FMU on the compiled path
     from scipy.linalg.lapack import dpotrf, dpotrs
 

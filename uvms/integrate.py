@@ -92,7 +92,7 @@ class Integrator:
 
     def _rk4_compiled(self, fast, y, u, h):
         """The same sub-steps in one kernel call (the state and inputs copied in and out)."""
-        status = fast.rk4_advance(y, u, h, self.max_step)
+        status = fast.rk4_advance(self.data, y, u, h, self.max_step)
         self.evaluations += 4 * max(1, math.ceil(h / self.max_step - 1e-9))
         if status == INPUT_NOT_FINITE:
             raise ValueError(f"integrator input u has non-finite components: {np.asarray(u).tolist()}")

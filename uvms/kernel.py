@@ -176,10 +176,11 @@ def _address(array) -> int:
 
 
 class CompiledModel:
-    """A uvms.Model packed once for the kernel, with buffers whose addresses are taken once.
+    """A uvms.Model packed once for the kernel.
 
-    Calls copy their arguments into these buffers (cheaper than taking an array's address) and
-    the results out of them, so any float sequence works as an argument.
+    Calls copy their arguments into buffers whose addresses are taken once (cheaper than taking
+    an array's address at every call) and the results out of them, so any float sequence works
+    as an argument.
     """
 
     def __init__(self, model, lib):
@@ -207,59 +208,73 @@ class CompiledModel:
                                    **{k: _address(a) for k, a in self._arrays.items()})
         self.address = ctypes.addressof(self.struct)
         self.nq, self.nv = model.nq, model.nv
-        self.q, self.qd, self.u, self.out = (np.zeros(self.nq), np.zeros(self.nv), np.zeros(self.nv),
-                                             np.zeros(self.nv))
-        self.y = np.zeros(self.nq + self.nv)
-        self._q, self._qd, self._u, self._out, self._y = (_address(a) for a in
-                                                          (self.q, self.qd, self.u, self.out, self.y))
 
-    def forward_dynamics(self, q, qd, u, out):
-        self.q[:] = q
-        self.qd[:] = qd
-        self.u[:] = u
-        info = self.lib.uvms_forward_dynamics(self.address, self._q, self._qd, self._u, self._out)
+    def buffers(self, data) -> "_Buffers":
+        """The argument buffers of `data` (a uvms.Data of this model), made on first use: per
+        Data, not per model, so that threads with a Data each can share a model (ctypes
+        releases the GIL during a call)."""
+        buffers = data.__dict__.get("_kernel_buffers")
+        if buffers is None:
+            buffers = data._kernel_buffers = _Buffers(self.nq, self.nv)
+        return buffers
+
+    def forward_dynamics(self, data, q, qd, u):
+        b = self.buffers(data)
+        b.q[:] = q
+        b.qd[:] = qd
+        b.u[:] = u
+        info = self.lib.uvms_forward_dynamics(self.address, b.q_, b.qd_, b.u_, b.out_)
         if info:
             from .dynamics import SingularMassMatrix
             raise SingularMassMatrix(f"mass matrix not positive definite (Cholesky: leading minor {info})")
-        out[:] = self.out
-        return out
+        data.qdd[:] = b.out
+        return data.qdd
 
-    def inverse_dynamics(self, q, qd, qdd, out):
-        self.q[:] = q
-        self.qd[:] = qd
+    def inverse_dynamics(self, data, q, qd, qdd):
+        b = self.buffers(data)
+        b.q[:] = q
+        b.qd[:] = qd
         if qdd is not None:
-            self.u[:] = qdd
-        self.lib.uvms_inverse_dynamics(self.address, self._q, self._qd,
-                                       None if qdd is None else self._u, self._out)
-        out[:] = self.out
-        return out
+            b.u[:] = qdd
+        self.lib.uvms_inverse_dynamics(self.address, b.q_, b.qd_, None if qdd is None else b.u_, b.out_)
+        data.tau[:] = b.out
+        return data.tau
 
-    def rk4_advance(self, y, u, h, max_step) -> int:
+    def rk4_advance(self, data, y, u, h, max_step) -> int:
         """uvms_rk4_advance on y in place; the kernel status."""
-        self.y[:] = y
-        self.u[:] = u
-        status = self.lib.uvms_rk4_advance(self.address, self._y, self._u, h, max_step)
-        y[:] = self.y
+        b = self.buffers(data)
+        b.y[:] = y
+        b.u[:] = u
+        status = self.lib.uvms_rk4_advance(self.address, b.y_, b.u_, h, max_step)
+        y[:] = b.y
         return status
 
     def plant_stepper(self, y, u, state_out, arm_out, max_step):
         """A function h → status doing a whole plant step (RK4, then the published outputs, see
-        kernel.c uvms_plant_step) on arrays whose addresses are taken here, once."""
+        kernel.c uvms_plant_step) on arrays whose addresses are taken here, once (the function
+        keeps the arrays alive)."""
         for array in (y, u, state_out, arm_out):
             if not (array.flags.c_contiguous and array.dtype == np.float64):
                 raise ValueError("plant_stepper needs C-contiguous float64 arrays")
         step, model = self.lib.uvms_plant_step, self.address
-        addresses = [_address(a) for a in (y, u, state_out, arm_out)]
-        y_, u_, state_, arm_ = addresses
-        self._held = (y, u, state_out, arm_out)      # the addresses stay valid while these live
-        return lambda h: step(model, y_, u_, h, max_step, state_, arm_)
+        y_, u_, state_, arm_ = (_address(a) for a in (y, u, state_out, arm_out))
+        return lambda h, _keep=(self, y, u, state_out, arm_out): step(model, y_, u_, h, max_step, state_, arm_)
 
     def publisher(self, y, state_out, arm_out):
         """A function () → None writing the published outputs of y (kernel.c uvms_publish)."""
         publish, model = self.lib.uvms_publish, self.address
         y_, state_, arm_ = (_address(a) for a in (y, state_out, arm_out))
-        self._held_publish = (y, state_out, arm_out)
-        return lambda: publish(model, y_, state_, arm_)
+        return lambda _keep=(self, y, state_out, arm_out): publish(model, y_, state_, arm_)
+
+
+class _Buffers:
+    """Argument buffers whose addresses are taken once (`name_` is the address of `name`)."""
+
+    def __init__(self, nq, nv):
+        for name, size in (("q", nq), ("qd", nv), ("u", nv), ("out", nv), ("y", nq + nv)):
+            array = np.zeros(size)
+            setattr(self, name, array)
+            setattr(self, name + "_", _address(array))
 
 
 class CompiledRac:
@@ -277,27 +292,34 @@ class CompiledRac:
         self.struct = _RacStruct(m=task.m, T=rac.T, sigma_threshold=rac.sigma_threshold, damping=rac.damping,
                                  **{k: _address(a) for k, a in self._arrays.items()})
         self.address = ctypes.addressof(self.struct)
-        self.reference = np.zeros((3, task.m))
-        self.sigma_min = np.zeros(1)
-        self._reference, self._sigma_min = _address(self.reference), _address(self.sigma_min)
 
     def step(self, state, q, qd, reference) -> None:
         """One sample on the buffers of `state` (a uvms.rac.RacState), see kernel.c uvms_rac_step."""
         fast = self.model
-        fast.q[:] = q
-        fast.qd[:] = qd
-        self.reference[:] = reference
-        addresses = state.__dict__.get("_kernel_addresses")
-        if addresses is None:
-            signals = _RacSignals(*(_address(a) for a in (state.S0e, state.nu, state.nu_d, state.nu_d_next,
-                                                          state.e_nu, state.f, state.rhs, state.alpha_d)))
-            addresses = state._kernel_addresses = [_address(a) for a in (state.W, state.W_prev, state.e_x_prev,
-                                                                         state.x, state.e_x, state.u)]
-            addresses += [self._sigma_min, ctypes.addressof(signals)]
-            state._kernel_signals = signals         # the struct its address points to
-        fast.lib.uvms_rac_step(fast.address, self.address, fast._q, fast._qd, self._reference,
-                               int(state.k == 0), *addresses)
-        state.sigma_min = float(self.sigma_min[0])
+        b = fast.buffers(state.data)
+        b.q[:] = q
+        b.qd[:] = qd
+        r = state.__dict__.get("_kernel_buffers")
+        if r is None:
+            r = state._kernel_buffers = _RacBuffers(state)
+        r.reference[:] = reference
+        fast.lib.uvms_rac_step(fast.address, self.address, b.q_, b.qd_, r.reference_, int(state.k == 0),
+                               *r.outputs)
+        state.sigma_min = float(r.sigma_min[0])
+
+
+class _RacBuffers:
+    """The reference and σ_min buffers of one RacState, and the addresses of its arrays the
+    kernel writes (taken once)."""
+
+    def __init__(self, state):
+        self.reference = np.zeros((3, state.x.size))
+        self.sigma_min = np.zeros(1)
+        self.reference_ = _address(self.reference)
+        self.signals = _RacSignals(*(_address(a) for a in (state.S0e, state.nu, state.nu_d, state.nu_d_next,
+                                                           state.e_nu, state.f, state.rhs, state.alpha_d)))
+        self.outputs = [_address(a) for a in (state.W, state.W_prev, state.e_x_prev, state.x, state.e_x,
+                                              state.u, self.sigma_min)] + [ctypes.addressof(self.signals)]
 
 
 def compiled_rac(rac) -> CompiledRac | None:

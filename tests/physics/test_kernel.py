@@ -133,6 +133,32 @@ def test_rac_samples_agree(robot, threshold, rng):
         assert_close([reference], [fast])
 
 
+def test_threads_with_a_data_each_share_a_model(rng):
+    """ctypes releases the GIL during a kernel call: the argument buffers belong to the Data."""
+    import threading
+
+    model, _ = make("dual_6dof", current=(0.1, 0.0, 0.0))
+    states = [random_state(model, rng) for _ in range(2)]
+    u = rng.normal(size=model.nv)
+    expected = [uvms.forward_dynamics(model, uvms.Data(model), q, qd, u).copy() for q, qd in states]
+    mismatches = []
+
+    def work(index):
+        data = uvms.Data(model)
+        q, qd = states[index]
+        for _ in range(3000):
+            if not np.array_equal(uvms.forward_dynamics(model, data, q, qd, u), expected[index]):
+                mismatches.append(index)
+                return
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert not mismatches
+
+
 def test_library_is_compiled_into_the_cache_keyed_by_its_sources(tmp_path):
     """A fresh cache: the kernel is compiled into <cache>/kernel-<key>/ and loads from there."""
     script = ("from uvms import kernel; import sys; lib = kernel.library();"
