@@ -20,6 +20,8 @@ import timeit
 from pathlib import Path
 
 import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
 import uvms
 from uvms import kernel
@@ -105,21 +107,19 @@ def mujoco_rows(scale):
 
 
 class FmuBench:
-    """The built FMUs driven through FMPy as the master drives them (inputs set, doStep, every
-    Real output read), in this process, so that the backend switch reaches them."""
+    """The built FMUs driven through FMPy as cosim.master drives them (inputs set, doStep, every
+    Real output read, one call each), in this process, so that the backend switch reaches them."""
 
     def __init__(self, build_dir: Path):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
         self.slaves = {}
         for name in ("uvms_plant", "rac_controller"):
             path = build_dir / f"{name}.fmu"
             md = read_model_description(str(path))
             unzipped = extract(str(path))
-            self.slaves[name] = (md, unzipped, FMU2Slave)
+            self.slaves[name] = (md, unzipped)
 
     def run(self, name, steps):
-        md, unzipped, FMU2Slave = self.slaves[name]
+        md, unzipped = self.slaves[name]
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         fmu.instantiate()
@@ -128,18 +128,21 @@ class FmuBench:
         fmu.exitInitializationMode()
         inputs = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
         outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-        values = fmu.getReal(inputs) if name == "rac_controller" else [0.0] * len(inputs)
-        state = {"t": 0.0}
+        values, state = [0.0] * len(inputs), {"t": 0.0}
         if name == "rac_controller":   # the plant's initial pose as the measurement
             plant_md = self.slaves["uvms_plant"][0]
             start = {v.name: float(v.start) for v in plant_md.modelVariables if v.name.startswith("init.")}
             by_name = {v.valueReference: v.name for v in md.modelVariables}
             values = [start.get(f"init.{by_name[vr]}", 0.0) for vr in inputs]
 
+        # as cosim.master does: value-reference and value arrays built once, FMPy's raw calls
+        in_vrs, in_values = (fmi2ValueReference * len(inputs))(*inputs), (fmi2Real * len(inputs))(*values)
+        out_vrs, out_values = (fmi2ValueReference * len(outputs))(*outputs), (fmi2Real * len(outputs))()
+
         def step():
-            fmu.setReal(inputs, values)
+            fmu.fmi2SetReal(fmu.component, in_vrs, len(inputs), in_values)
             fmu.doStep(currentCommunicationPoint=state["t"], communicationStepSize=0.01)
-            fmu.getReal(outputs)
+            fmu.fmi2GetReal(fmu.component, out_vrs, len(outputs), out_values)
             state["t"] += 0.01
         result = best(step, steps, repeat=3)
         fmu.terminate()
