@@ -133,7 +133,7 @@ def _ship_kernel(bundled_uvms: Path) -> None:
 
     try:
         kernel.compile_library(bundled_uvms)
-    except kernel.KernelUnavailable as exc:
+    except (kernel.KernelUnavailable, OSError) as exc:
         warnings.warn(f"the FMU will carry no compiled kernel: {exc}", stacklevel=3)
 
 
