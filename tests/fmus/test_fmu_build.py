@@ -1,6 +1,7 @@
 """The build: `python -m cosim.build`, and the completed modelDescription.xml."""
 from __future__ import annotations
 
+import json
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -98,6 +99,18 @@ def test_bundle_holds_the_core_the_facade_support_and_the_robot(plant_fmu):
         assert name in names
     assert "resources/fmus/common/build.py" not in names  # build-time only
     assert not [n for n in names if "__pycache__" in n]
+
+
+def test_bundle_carries_the_compiled_kernel_and_its_sources(plant_fmu):
+    """The library is found from resources/ (no compiler needed where the FMU runs), and the C
+    sources are part of the bundle id: editing them makes the FMU refuse a stale core."""
+    from uvms import kernel
+
+    with zipfile.ZipFile(plant_fmu) as zf:
+        names = set(zf.namelist())
+        record = json.loads(zf.read("resources/bundle.json"))
+    assert f"resources/uvms/kernel-{kernel.key()}/{kernel.LIBRARY}" in names
+    assert {"kernel.c", "kernel.h"} <= set(record["modules"]["uvms"]["files"])
 
 
 def test_default_build_packs_the_closed_loop(plant_fmu):
