@@ -35,6 +35,7 @@ class Trajectory:
         # for the controller's every sample: the times as floats, each segment's change
         self._time_list = times.tolist()
         self._changes = np.diff(values, axis=0)
+        self._sampled = None                # the k of the rows in `window`
 
     def at(self, t: float, out) -> np.ndarray:
         times, values = self._time_list, self.values
@@ -54,11 +55,18 @@ class Trajectory:
         """Rows x_d(k − 1), x_d(k), x_d(k + 1): what the law (14)–(15) reads at sample k.
 
         Times are k·T computed from the integer k, never accumulated, so sample k is exactly the
-        one the plant reaches after k steps of T.
+        one the plant reaches after k steps of T. The rows are the trajectory's own buffer, to
+        read only: the next call for k + 1 reuses two of them.
         """
-        for row, j in enumerate((k - 1, k, k + 1)):
-            self.at(j * self.T, self.window[row])
-        return self.window
+        window = self.window
+        if self._sampled == k - 1:          # the usual case: two of the rows are the last call's
+            window[:2] = window[1:]
+            self.at((k + 1) * self.T, window[2])
+        else:
+            for row, j in enumerate((k - 1, k, k + 1)):
+                self.at(j * self.T, window[row])
+        self._sampled = k
+        return window
 
 
 def scenario(name: str, task, start, geometry, *, duration: float = 10.0, scale: float = 1.0):
