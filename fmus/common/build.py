@@ -127,12 +127,20 @@ def _stage_bundle(stage: Path, script: Path, bundled: dict) -> dict:
 
 
 def _ship_kernel(bundled_uvms: Path) -> None:
-    """Compile uvms' kernel into the bundle, where the FMU finds it whatever its host; without a
-    compiler the FMU still runs (compiling on first use where it can, else on numpy), so warn."""
+    """Put uvms' compiled kernel into the bundle, where the FMU finds it whatever its host (taken
+    from the cache, compiled there first if needed); without a compiler the FMU still runs
+    (compiling on first use where it can, else on numpy), so warn."""
     from uvms import kernel
 
     try:
-        kernel.compile_library(bundled_uvms)
+        try:
+            library = kernel.compile_library(kernel.cache_root())
+        except OSError:                      # no writable cache: compile into the bundle itself
+            kernel.compile_library(bundled_uvms)
+            return
+        target = kernel.library_path(bundled_uvms)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(library, target)
     except (kernel.KernelUnavailable, OSError) as exc:
         warnings.warn(f"the FMU will carry no compiled kernel: {exc}", stacklevel=3)
 
