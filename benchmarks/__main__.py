@@ -68,8 +68,8 @@ def forward_dynamics_rows(scale):
         row = {"robot": name, "joints": model.n_joints}
         for backend in BACKENDS:
             row[backend] = on(backend, best, lambda: uvms.forward_dynamics(model, data, q, qd, u),
-                              int(200 * scale) if backend == "numpy" else int(5000 * scale))
-        row["pinocchio"] = pinocchio_aba(robot, rng, int(20000 * scale))
+                              int(200 * scale) if backend == "numpy" else int(2000 * scale), 11)
+        row["pinocchio"] = pinocchio_aba(robot, rng, int(10000 * scale))
         rows.append(row)
     return rows
 
@@ -86,7 +86,7 @@ def pinocchio_aba(robot, rng, number):
     q, _ = random_state(model, rng)
     q = pinocchio_configuration(model, q)
     v, tau = rng.normal(size=model.nv), rng.normal(size=model.nv)
-    return best(lambda: pin.aba(pm, pd, q, v, tau), number)
+    return best(lambda: pin.aba(pm, pd, q, v, tau), number, 11)
 
 
 def mujoco_rows(scale):
@@ -98,7 +98,7 @@ def mujoco_rows(scale):
     model = mujoco_model(uvms.load_robot("paper"))
     data = mujoco.MjData(model)
     data.qvel[:] = np.random.default_rng(1).normal(size=model.nv) * 0.3
-    forward = best(lambda: mujoco.mj_forward(model, data), int(20000 * scale))
+    forward = best(lambda: mujoco.mj_forward(model, data), int(10000 * scale), 11)
 
     def two_steps():
         mujoco.mj_step(model, data)
