@@ -54,24 +54,29 @@ def random_state(model, rng):
     return q, rng.normal(size=model.nv) * 0.3
 
 
-def forward_dynamics_rows(scale):
-    """µs per forward-dynamics evaluation with hydrodynamics (and a current)."""
+def forward_dynamics_rows(scale, passes=2):
+    """µs per forward-dynamics evaluation with hydrodynamics (and a current); every robot is
+    timed in `passes` interleaved passes and keeps its best, so that a burst of other load does
+    not land on one row only."""
     rng = np.random.default_rng(0)
     robots = [("paper", uvms.load_robot("paper")), ("dual_6dof", uvms.load_robot("dual_6dof"))]
     robots += [(f"2 arms x {n} joints", arm_robot(n)) for n in (2, 4, 6, 8)]
-    rows = []
+    cases = []
     for name, robot in robots:
         model = uvms.Model(robot, uvms.Environment(current=(0.2, 0.0, 0.05)))
-        data = uvms.Data(model)
         q, qd = random_state(model, rng)
-        u = rng.normal(size=model.nv)
-        row = {"robot": name, "joints": model.n_joints}
-        for backend in BACKENDS:
-            row[backend] = on(backend, best, lambda: uvms.forward_dynamics(model, data, q, qd, u),
-                              int(200 * scale) if backend == "numpy" else int(2000 * scale), 11)
-        row["pinocchio"] = pinocchio_aba(robot, rng, int(10000 * scale))
-        rows.append(row)
-    return rows
+        cases.append((name, robot, model, uvms.Data(model), q, qd, rng.normal(size=model.nv)))
+    rows = {name: {"robot": name, "joints": model.n_joints} for name, _, model, *_ in cases}
+    for _ in range(passes):
+        for name, robot, model, data, q, qd, u in cases:
+            row = rows[name]
+            for backend in BACKENDS:
+                micro = on(backend, best, lambda: uvms.forward_dynamics(model, data, q, qd, u),
+                           int(200 * scale) if backend == "numpy" else int(2000 * scale), 11)
+                row[backend] = min(micro, row.get(backend, micro))
+            micro = pinocchio_aba(robot, rng, int(10000 * scale))
+            row["pinocchio"] = None if micro is None else min(micro, row.get("pinocchio") or micro)
+    return list(rows.values())
 
 
 def pinocchio_aba(robot, rng, number):
@@ -216,6 +221,8 @@ def main(argv=None):
 
     mj = mujoco_rows(scale)
     fd = forward_dynamics_rows(scale)
+    if mj:   # timed again after the table, keeping the best, as the table's rows are
+        mj = {key: min(value, again) for (key, value), again in zip(mj.items(), mujoco_rows(scale).values())}
     anchor = mj["mj_forward"] if mj else None
     table("Forward dynamics with hydrodynamics and a current, µs per call from Python",
           ["robot", "joints", "numpy (before)", "compiled (after)", "speed-up", "pinocchio aba",

@@ -59,7 +59,8 @@ def summary(result):
 
 def write_signals_csv(path, signals):
     """The CSV FMPy's write_csv writes (quoted header, each value as its shortest round-trip
-    text), for a table of float64 columns; FMPy's formats value by value, ~20× slower."""
+    text), for a table of float64 columns, in half its time (FMPy inspects every value; what is
+    left is Python's float-to-text conversion, ~0.5 µs a value)."""
     names = signals.dtype.names
     if any(signals.dtype[n] != np.float64 for n in names):
         return write_csv(path, signals)
