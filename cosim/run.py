@@ -70,7 +70,7 @@ def _sources_newer_than(target):
     """True when a file the FMUs are built from changed after `target` was written."""
     built = target.stat().st_mtime
     sources = [p for d in ("uvms", "fmus", "ssp") for p in (ROOT / d).rglob("*")
-               if p.suffix in (".py", ".toml", ".c", ".h", ".ssd", ".ssv")]
+               if p.suffix in (".py", ".toml", ".c", ".ssd", ".ssv")]
     return any(p.stat().st_mtime > built for p in sources)
 
 

@@ -80,11 +80,13 @@ def key() -> str:
 
 
 def cache_root() -> Path:
+    """$UVMS_COSIM_CACHE, else $XDG_CACHE_HOME/uvms-cosim, else ~/.cache/uvms-cosim: the rule of
+    cosim.paths.cache_root, repeated because uvms travels inside FMUs without cosim."""
     if os.environ.get("UVMS_COSIM_CACHE"):
-        return Path(os.environ["UVMS_COSIM_CACHE"])
-    if os.environ.get("XDG_CACHE_HOME"):
-        return Path(os.environ["XDG_CACHE_HOME"]) / "uvms-cosim"
-    return Path.home() / ".cache" / "uvms-cosim"
+        return Path(os.environ["UVMS_COSIM_CACHE"]).expanduser().absolute()
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    # the XDG specification says to ignore a relative path
+    return (Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache") / "uvms-cosim"
 
 
 def library_path(root: Path) -> Path:
