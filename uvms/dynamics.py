@@ -116,10 +116,10 @@ def inverse_dynamics(model: Model, data: Data, q, qd, qdd, *, kinematics: bool =
     """u = M·q̈2 + b_C + f_D by recursive Newton–Euler (qdd None: the bias b_C + f_D).
 
     Returns a view into data. kinematics=False reuses the poses of the last update_kinematics
-    (the compiled backend recomputes them from q, which gives the same result, and leaves the
-    kinematic buffers of data as they were).
+    and fills data's recursion buffers (V, f_external, …), which callers read: it always runs
+    here. With kinematics=True the compiled backend computes u alone (data.tau).
     """
-    fast = compiled(model)
+    fast = compiled(model) if kinematics else None
     if fast is not None:
         return fast.inverse_dynamics(data, q, qd, qdd)
     if kinematics:

@@ -328,7 +328,8 @@ def compiled_rac(rac) -> CompiledRac | None:
     """The RAC law packed for the kernel, or None when the numpy path is to run (the numpy
     backend, or a task space that is not square)."""
     fast = compiled(rac.model)
-    if fast is None or rac.task.m != rac.model.nv:
+    # the kernel's law is the base-controlled one: a free-floating Rac (issue 11) stays on numpy
+    if fast is None or rac.task.m != rac.model.nv or getattr(rac, "free_floating", False):
         return None
     packed = rac.__dict__.get("_compiled")
     if packed is None or packed.model is not fast:
