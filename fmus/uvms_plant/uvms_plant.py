@@ -191,11 +191,8 @@ class UvmsPlant(Fmi2Slave):
         self.y[:] = hidden["y"]
         self.integrator.step_guess = hidden["step_guess"]
 
-    def _publish(self):
-        """Write the outputs from the state (no new arrays beyond what uvms returns)."""
-        if self._compiled_publish is not None:
-            self._compiled_publish()
-            return
+    def _publish_with_numpy(self):
+        """The state's outputs by the numpy reference (no new arrays beyond what uvms returns)."""
         model, data, q, qd, out = self.model, self.data, self.q, self.qd, self.outputs
         out["position"][:] = q[:3]
         rpy_from_matrix(matrix_from_quaternion(q[3:7], self.base_rotation), out["rpy"])
@@ -210,3 +207,10 @@ class UvmsPlant(Fmi2Slave):
             rpy_from_matrix(data.tip_rotation[arm], rpy)
         for joint, position in enumerate(out["joints"], start=1):
             position[:] = data.p[joint]
+
+    def _publish(self):
+        """Write the outputs from the state."""
+        if self._compiled_publish is not None:
+            self._compiled_publish()   # state, tips, joints, energy and momentum in one kernel call
+        else:
+            self._publish_with_numpy()
