@@ -7,6 +7,8 @@ modelDescription.xml from the facade's own variable table (`Interface`) and runs
 """
 from __future__ import annotations
 
+import atexit
+import functools
 import importlib.metadata
 import json
 import shutil
@@ -127,22 +129,28 @@ def _stage_bundle(stage: Path, script: Path, bundled: dict) -> dict:
 
 
 def _ship_kernel(bundled_uvms: Path) -> None:
-    """Put uvms' compiled kernel into the bundle, where the FMU finds it whatever its host (taken
-    from the cache, compiled there first if needed); without a compiler the FMU still runs
-    (compiling on first use where it can, else on numpy), so warn."""
+    """Put uvms' compiled kernel into the bundle, where the FMU finds it whatever its host;
+    without a compiler the FMU still runs (compiling on first use where it can, else on numpy),
+    so warn."""
     from uvms import kernel
 
     try:
-        try:
-            library = kernel.compile_library(kernel.cache_root())
-        except OSError:                      # no writable cache: compile into the bundle itself
-            kernel.compile_library(bundled_uvms)
-            return
         target = kernel.library_path(bundled_uvms)
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(library, target)
+        shutil.copyfile(_compiled_kernel(), target)
     except (kernel.KernelUnavailable, OSError) as exc:
         warnings.warn(f"the FMU will carry no compiled kernel: {exc}", stacklevel=3)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_kernel() -> Path:
+    """The kernel compiled once per build process, in a directory of its own removed at exit:
+    a build writes only where it is told to, never into the user's cache."""
+    from uvms import kernel
+
+    root = Path(tempfile.mkdtemp(prefix="uvms_kernel_build_"))
+    atexit.register(shutil.rmtree, root, ignore_errors=True)
+    return kernel.compile_library(root)
 
 
 def complete_model_description(xml: bytes, interface: Interface, direct_feedthrough: bool) -> bytes:
