@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from .dynamics import forward_dynamics
+from .dynamics import SingularMassMatrix, forward_dynamics
+from .kernel import INPUT_NOT_FINITE, compiled
 from .model import Data, Model
 from .rotations import matrix_from_quaternion, quaternion_rate
 
@@ -94,6 +95,10 @@ class Integrator:
         the step, added to u's base part in Σ_I with each stage's attitude."""
         if h <= 0.0:
             return y
+        if self.method == "rk4" and base_wrench is None:
+            fast = compiled(self.model)
+            if fast is not None:
+                return self._rk4_compiled(fast, y, u, h)
         self._base_wrench = base_wrench
         try:
             if self.method == "rk4":
@@ -105,6 +110,16 @@ class Integrator:
                 self._dopri5(y, u, h)
         finally:
             self._base_wrench = None
+        return y
+
+    def _rk4_compiled(self, fast, y, u, h):
+        """The same sub-steps in one kernel call (the state and inputs copied in and out)."""
+        status = fast.rk4_advance(self.data, y, u, h, self.max_step)
+        self.evaluations += 4 * max(1, math.ceil(h / self.max_step - 1e-9))
+        if status == INPUT_NOT_FINITE:
+            raise ValueError(f"integrator input u has non-finite components: {np.asarray(u).tolist()}")
+        if status > 0:
+            raise SingularMassMatrix(f"mass matrix not positive definite (Cholesky: leading minor {status})")
         return y
 
     def _rk4(self, y, u, dt, t0=0.0):

@@ -7,6 +7,7 @@ so a reference always starts where the plant is (formulation §7).
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -31,10 +32,14 @@ class Trajectory:
             raise ValueError(f"sampling period T = {T!r} must be > 0")
         self.times, self.values, self.T = times, values, T
         self.window = np.zeros((3, values.shape[1]))
+        # for the controller's every sample: the times as floats, each segment's change
+        self._time_list = times.tolist()
+        self._changes = np.diff(values, axis=0)
+        self._sampled = None                # the k of the rows in `window`
 
     def at(self, t: float, out) -> np.ndarray:
-        times, values = self.times, self.values
-        i = int(np.searchsorted(times, t, side="right")) - 1
+        times, values = self._time_list, self.values
+        i = bisect.bisect_right(times, t) - 1
         if i < 0:
             out[:] = values[0]
         elif i >= len(times) - 1:
@@ -42,8 +47,7 @@ class Trajectory:
         else:
             s = (t - times[i]) / (times[i + 1] - times[i])
             blend = s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
-            np.subtract(values[i + 1], values[i], out=out)
-            out *= blend
+            np.multiply(self._changes[i], blend, out=out)
             out += values[i]
         return out
 
@@ -51,11 +55,18 @@ class Trajectory:
         """Rows x_d(k − 1), x_d(k), x_d(k + 1): what the law (14)–(15) reads at sample k.
 
         Times are k·T computed from the integer k, never accumulated, so sample k is exactly the
-        one the plant reaches after k steps of T.
+        one the plant reaches after k steps of T. The rows are the trajectory's own buffer, to
+        read only: the next call for k + 1 reuses two of them.
         """
-        for row, j in enumerate((k - 1, k, k + 1)):
-            self.at(j * self.T, self.window[row])
-        return self.window
+        window = self.window
+        if self._sampled == k - 1:          # the usual case: two of the rows are the last call's
+            window[:2] = window[1:]
+            self.at((k + 1) * self.T, window[2])
+        else:
+            for row, j in enumerate((k - 1, k, k + 1)):
+                self.at(j * self.T, window[row])
+        self._sampled = k
+        return window
 
 
 def scenario(name: str, task, start, geometry, *, duration: float = 10.0, scale: float = 1.0):

@@ -22,7 +22,8 @@ from .study import load_study
 
 def parser():
     p = argparse.ArgumentParser(prog="python -m cosim.sweep", description=__doc__.splitlines()[0])
-    p.add_argument("study", help="the study file (TOML), e.g. ssp/studies/robustness.toml")
+    p.add_argument("study", help="the study file (TOML), e.g. ssp/studies/robustness.toml, or a shipped "
+                   "study by name: robustness, stability, sampling")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
     where.add_argument("--workers", type=int, metavar="N",

@@ -20,6 +20,7 @@ from fmpy import read_model_description
 
 from ..errors import CosimError
 from ..master import COUPLINGS, ROLES, _check_interface, _check_sampling_period, _parameter_values, sha256
+from ..paths import SSP_DIR
 from ..results import tracking_errors
 from ..ssd import read_system_structure
 
@@ -135,14 +136,28 @@ def _number(path, key, value, positive=False):
     return float(value)
 
 
+SHIPPED_STUDIES = SSP_DIR / "studies"
+
+
+def shipped_study(path):
+    """`path`, or for a bare name such as `robustness` that is no file here, the shipped study
+    of that name (so that an installed package runs its studies from any directory)."""
+    path = Path(path)
+    candidate = SHIPPED_STUDIES / f"{path.name}.toml"
+    if not path.exists() and path.name == str(path) and not path.suffix and candidate.is_file():
+        return candidate
+    return path
+
+
 def load_study(path, default_system=None):
     """Parse and check the study file at `path`; `default_system()` gives the SSP when the study
     names none. Returns a `Study` with its cases."""
-    path = Path(path)
+    path = shipped_study(path)
     try:
         raw = tomllib.loads(path.read_text())
     except OSError as e:
-        raise StudyError(f"{path}: cannot read the study ({e.strerror})") from e
+        shipped = ", ".join(sorted(p.stem for p in SHIPPED_STUDIES.glob("*.toml")))
+        raise StudyError(f"{path}: cannot read the study ({e.strerror}; shipped studies, by name: {shipped})") from e
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path}: not valid TOML ({e})") from e
     _only(path, "", raw, _TOP)

@@ -90,8 +90,8 @@ def test_wheel_ships_the_system_data_and_sources(installed):
     for pattern in ("*.c", "*.h", "*.toml"):
         for source in (ROOT / "uvms").rglob(pattern):
             assert (packages / "uvms" / source.relative_to(ROOT / "uvms")).is_file(), source
-    for source in (ROOT / "ssp").iterdir():
-        assert (packages / "cosim" / "ssp" / source.name).read_bytes() == source.read_bytes()
+    for source in (p for p in (ROOT / "ssp").rglob("*") if p.is_file()):
+        assert (packages / "cosim" / "ssp" / source.relative_to(ROOT / "ssp")).read_bytes() == source.read_bytes()
     assert not (packages / "ssp").exists() and not (packages / "tests").exists()
 
 
