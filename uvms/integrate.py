@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .dynamics import SingularMassMatrix, forward_dynamics
-from .kernel import INPUT_NOT_FINITE, compiled
+from .kernel import INPUT_NOT_FINITE, STATE_NOT_FINITE, compiled
 from .model import Data, Model
 from .rotations import matrix_from_quaternion, quaternion_rate
 
@@ -33,6 +33,11 @@ _DP_A = (
     (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
 )
 _DP_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
+
+
+class StateNotFinite(ArithmeticError):
+    """The state became non-finite during a step: the motion blew up (a diverging closed loop,
+    or a step too large for the dynamics)."""
 
 
 class IntegrationError(RuntimeError):
@@ -75,6 +80,8 @@ class Integrator:
         model = self.model
         nq = model.nq
         q, qd = y[:nq], y[nq:]
+        if not np.isfinite(y).all():     # else the failed Cholesky of M would be the message
+            raise StateNotFinite("the state of the integration is not finite")
         if self._base_wrench is not None:
             wrench, R = self._base_wrench(t, self._wrench), matrix_from_quaternion(q[3:7], self._rotation)
             np.copyto(self._u, u)
@@ -118,6 +125,8 @@ class Integrator:
         self.evaluations += 4 * max(1, math.ceil(h / self.max_step - 1e-9))
         if status == INPUT_NOT_FINITE:
             raise ValueError(f"integrator input u has non-finite components: {np.asarray(u).tolist()}")
+        if status == STATE_NOT_FINITE:
+            raise StateNotFinite("the state of the integration is not finite")
         if status > 0:
             raise SingularMassMatrix(f"mass matrix not positive definite (Cholesky: leading minor {status})")
         return y

@@ -405,10 +405,21 @@ int uvms_inverse_dynamics(const uvms_model *m, const double *q, const double *qd
 
 /* ----------------------------------------------------------------------- integration */
 
-/* dy/dt = [ṙ0; q̇uat; φ̇; q̈2] as Integrator.derivative */
+static int all_finite(const double *x, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (!isfinite(x[i]))
+            return 0;
+    return 1;
+}
+
+/* dy/dt = [ṙ0; q̇uat; φ̇; q̈2] as Integrator.derivative; a stage state that is not finite (the
+   motion blew up) is reported as such, not as the failed Cholesky of the mass matrix it makes */
 static int derivative(const uvms_model *m, const double *y, const double *u, double *out)
 {
     int nq = 7 + m->nj;
+    if (!all_finite(y, nq + 6 + m->nj))
+        return UVMS_STATE_NOT_FINITE;
     const double *q = y, *qd = y + nq, *quat = q + 3, *w = qd + 3;
     memcpy(out, qd, 3 * sizeof(double));
     out[3] = 0.5 * (-w[0] * quat[1] - w[1] * quat[2] - w[2] * quat[3]);
@@ -417,14 +428,6 @@ static int derivative(const uvms_model *m, const double *y, const double *u, dou
     out[6] = 0.5 * (w[0] * quat[2] - w[1] * quat[1] + w[2] * quat[0]);
     memcpy(out + 7, qd + 6, m->nj * sizeof(double));
     return uvms_forward_dynamics(m, q, qd, u, out + nq);
-}
-
-static int all_finite(const double *x, int n)
-{
-    for (int i = 0; i < n; i++)
-        if (!isfinite(x[i]))
-            return 0;
-    return 1;
 }
 
 /* y(t) → y(t + h) in place by classical RK4 with ⌈h / max_step⌉ equal sub-steps, u held. */

@@ -14,10 +14,12 @@ import numpy as np
 import uvms
 from fmus.common.facade import (FmuError, Interface, fmu_state_hooks, open_bundle,
                                 reports_errors)
-from uvms.integrate import Integrator
+from uvms.integrate import Integrator, StateNotFinite
 from uvms.kernel import INPUT_NOT_FINITE, STATE_NOT_FINITE, compiled
 from uvms.thrusters import ThrusterSet
 from uvms.rotations import matrix_from_quaternion, quaternion_from_rpy, rpy_from_matrix
+
+SINGULAR_MASS_MATRIX = 1    # as the kernel's status: the leading minor at which Cholesky failed
 
 class UvmsPlant(Fmi2Slave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.01)
@@ -178,6 +180,11 @@ class UvmsPlant(Fmi2Slave):
                 if self.integrator.method == "rk4" and self.thrusters is None:
                     self._compiled_step = fast.plant_stepper(y, self.u, state_block, arm_block,
                                                              self.integrator.max_step)
+        if not self._mass_matrix_factorises():
+            # M is positive definite at every finite configuration of a physical robot, so a
+            # Cholesky failure in a later step can only be the motion blowing up (see _refuse)
+            raise FmuError("the mass matrix is not positive definite at the initial state: the robot's "
+                           "parameters are not physical")
         self._publish()
         io.freeze()
 
@@ -192,10 +199,15 @@ class UvmsPlant(Fmi2Slave):
         np.isfinite(self.u, out=self.finite_u)
         if not self.finite_u.all():
             self.interface.require_finite(*self.input_groups)
-        if self.thrusters is None:
-            self.integrator.advance(self.y, self.u, step_size)
-        else:
-            self._advance_with_thrusters(step_size)
+        try:
+            if self.thrusters is None:
+                self.integrator.advance(self.y, self.u, step_size)
+            else:
+                self._advance_with_thrusters(step_size)
+        except StateNotFinite:
+            self._refuse(STATE_NOT_FINITE, current_time, step_size)
+        except uvms.SingularMassMatrix:
+            self._refuse(SINGULAR_MASS_MATRIX, current_time, step_size)
         np.isfinite(self.y, out=self.finite_y)
         if not self.finite_y.all():
             self._refuse(STATE_NOT_FINITE, current_time, step_size)
@@ -203,14 +215,26 @@ class UvmsPlant(Fmi2Slave):
         return True
 
     def _refuse(self, status, current_time, step_size):
-        """The error of a step the kernel (or the numpy check) stopped with `status`."""
+        """The error of a step the kernel (or the numpy path) stopped with `status`. A Cholesky
+        failure (status > 0) of a mass matrix that factorised at the initial state happened at a
+        state the step had flung far out: a blow-up of the motion, not of the model."""
         if status == INPUT_NOT_FINITE:
             self.interface.require_finite(*self.input_groups)
+        remedy = "(or the step is too large for the dynamics: reduce solver.max_step or use solver.adaptive)"
+        end = current_time + step_size
         if status == STATE_NOT_FINITE:
-            raise FmuError(f"the state became non-finite in the step from t = {current_time!r} "
-                           f"(h = {step_size!r}): reduce solver.max_step or use solver.adaptive")
-        raise uvms.SingularMassMatrix(f"mass matrix not positive definite in the step from "
-                                      f"t = {current_time!r} (Cholesky: leading minor {status})")
+            raise FmuError(f"state not finite at t = {end:.6g} s (in the step from {current_time:.6g} s): "
+                           f"the closed loop diverged {remedy}")
+        raise FmuError(f"state out of range at t = {end:.6g} s (the mass matrix cannot be factorised in "
+                       f"floating point at the states the step from {current_time:.6g} s reached): the "
+                       f"closed loop diverged {remedy}")
+
+    def _mass_matrix_factorises(self):
+        try:
+            np.linalg.cholesky(uvms.mass_matrix(self.model, self.data, self.q))
+        except np.linalg.LinAlgError:
+            return False
+        return True
 
     _get_fmu_state, _set_fmu_state, _fmu_state_to_bytes, _fmu_state_from_bytes = fmu_state_hooks()
 

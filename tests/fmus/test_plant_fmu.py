@@ -128,3 +128,28 @@ def test_setting_an_output_is_refused_by_name(plant, capsys):
     with pytest.raises(FMICallException):
         plant.set({"energy.kinetic": 1.0})
     assert "energy.kinetic is an output: it cannot be set" in capsys.readouterr().out
+
+
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+@pytest.mark.parametrize("torque", [1e9, 1e200])
+def test_a_motion_that_blows_up_is_reported_as_divergence(plant_dir, capsys, backend, torque):
+    """A finite but absurd joint torque flings the state out within one step: to inf/nan, or far
+    enough that the mass matrix can no longer be factorised at the stage states. Either way the
+    message says the motion diverged, never that the (physical) model's mass matrix is singular."""
+    from uvms import kernel
+
+    previous = kernel.set_backend(backend)
+    try:
+        plant = Plant(plant_dir, f"blow_up_{backend}_{torque:g}")
+        plant.initialise({"fluid.density": 0.0, "gravity[3]": 0.0})
+        plant.set({"arm_R.tau[1]": torque})
+        with pytest.raises(FMICallException) as refused:
+            for k in range(100):
+                plant.fmu.doStep(k * 0.01, 0.01)
+        plant.close()
+    finally:
+        kernel.set_backend(previous)
+    assert refused.value.status in REFUSED
+    log = capsys.readouterr().out
+    assert "the closed loop diverged" in log and "not positive definite" not in log
