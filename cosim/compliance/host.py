@@ -15,6 +15,7 @@ import gc
 import io
 import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -759,6 +760,15 @@ def worker(args) -> None:
 
 # ------------------------------------------------------------------------------------ checker side
 
+def _worker_environment():
+    """This environment, with the directory `cosim` is imported from first on the path (a
+    checkout need not be installed)."""
+    env = dict(os.environ)
+    home = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = os.pathsep.join([home] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    return env
+
+
 def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=None) -> list[Outcome]:
     """Run `checks` in worker processes, restarting after a crash; outcomes in `checks` order."""
     from fmpy import read_model_description
@@ -775,13 +785,16 @@ def run_host_checks(fmu, checks, role=None, partner=None, parameters=None, step=
     with tempfile.TemporaryDirectory(prefix="cosim-check-") as tmp:
         while remaining:
             results = Path(tmp) / f"results{len(done)}.jsonl"
-            command = [sys.executable, "-m", "cosim.compliance.host", str(fmu), "--results", str(results),
-                       *(["--role", role] if role else []), *(["--with", str(partner)] if partner else []),
+            command = [sys.executable, "-m", "cosim.compliance.host", str(Path(fmu).resolve()),
+                       "--results", str(results), *(["--role", role] if role else []),
+                       *(["--with", str(Path(partner).resolve())] if partner else []),
                        *(["--step", repr(step)] if step else []),
                        *[a for n, v in (parameters or {}).items() for a in ("--set", f"{n}={v}")], *remaining]
             try:
+                # in the checker's own directory: whatever an FMU writes into its working
+                # directory lands there, not in the user's directory or the installation
                 proc = subprocess.run(command, capture_output=True, text=True, timeout=WORKER_TIMEOUT,
-                                      cwd=Path(__file__).resolve().parents[2])
+                                      cwd=tmp, env=_worker_environment())
                 failure = None if proc.returncode == 0 else _death(proc.returncode, proc.stderr)
             except subprocess.TimeoutExpired as exc:
                 failure = f"the host process did not finish within {WORKER_TIMEOUT:g} s" + \
