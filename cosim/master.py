@@ -509,12 +509,19 @@ class _Slave:
         self.in_values = np.zeros(len(in_vrs))
         self.in_pointer = self.in_values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         self.source_columns = np.asarray(source_columns, dtype=np.intp)
+        self.n_outputs = len(self.outputs)
+        self.blocks = {}    # id(row) -> (row, pointer to this FMU's block in it)
 
     def read(self, row):
-        """All Real outputs, straight into their block of `row` (one fmi2GetReal)."""
-        block = row[self.offset:self.offset + len(self.outputs)]
-        self.call(self.fmu.fmi2GetReal, self.fmu.component, self.out_vrs, len(self.outputs),
-                  block.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        """All Real outputs, straight into their block of `row` (one fmi2GetReal). A run fills
+        the same few row buffers again and again: each block's pointer is made once (making a
+        ctypes pointer costs more than the call it is for)."""
+        block = self.blocks.get(id(row))
+        if block is None:
+            outputs = row[self.offset:self.offset + self.n_outputs]
+            # the row kept alive with its pointer, so that its id stays its own
+            block = self.blocks[id(row)] = (row, outputs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        self.call(self.fmu.fmi2GetReal, self.fmu.component, self.out_vrs, self.n_outputs, block[1])
 
     def take_inputs(self, row):
         """The connected inputs from the outputs in `row` (one fmi2SetReal)."""

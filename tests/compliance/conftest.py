@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 
 # A minimal FMU whose output depends on hidden state x (a running integral of u, not a variable).
 # HONEST: x is part of the FMU state. CRASH: a negative step kills the host (a segfault).
@@ -56,12 +55,8 @@ def build_standin(out: Path, name: str, honest=False, crash=False) -> Path:
 
 
 @pytest.fixture(scope="session")
-def built(tmp_path_factory) -> dict:
-    out = tmp_path_factory.mktemp("build")
-    result = subprocess.run([sys.executable, "-m", "cosim.build", "--out", str(out)],
-                            cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr
-    return {"plant": out / "uvms_plant.fmu", "controller": out / "rac_controller.fmu"}
+def built(default_build) -> dict:
+    return {"plant": default_build / "uvms_plant.fmu", "controller": default_build / "rac_controller.fmu"}
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from cosim.compliance import run_checks
 from cosim.compliance.host import HOST_CHECKS
 from cosim.compliance.static import STATIC_CHECKS
 
-from .conftest import ROOT
+from tests.conftest import ROOT
 
 OTHER = {"plant": "controller", "controller": "plant"}
 STATE_CHECKS = {"state-get-set", "state-serialize"}

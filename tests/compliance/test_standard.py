@@ -16,7 +16,7 @@ from cosim.compliance import BASES, Outcome, run_checks, static
 from cosim.compliance.host import HOST_CHECKS, Context, Log, _run_one, run_host_checks
 from cosim.compliance.static import STATIC_CHECKS
 
-from .conftest import ROOT
+from tests.conftest import ROOT
 
 SHAPES = ("oscillator", "counter")
 

@@ -3,8 +3,6 @@ against the plant FMU in FMPy with a minimal Gauss–Seidel loop (controller, th
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,18 +14,13 @@ from fmpy.validation import validate_fmu
 
 from .closed_loop import home_joints, paper_model
 
-ROOT = Path(__file__).resolve().parents[2]
 REFUSED = (fmi2Error,)   # a deliberate refusal: the portable build's loader reports it as such
 T = 0.01
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("build")
-    result = subprocess.run([sys.executable, "-m", "cosim.build", "--out", str(out)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr
-    return {name: out / f"{name}.fmu" for name in ("uvms_plant", "rac_controller")}
+def fmus(default_build):
+    return {name: default_build / f"{name}.fmu" for name in ("uvms_plant", "rac_controller")}
 
 
 @pytest.fixture(scope="module")

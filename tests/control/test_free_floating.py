@@ -14,7 +14,6 @@ import uvms
 from uvms.integrate import Integrator
 from uvms.rac import FREE_FLOATING, Rac, unforced_momentum_rate
 
-from tests.fmus.conftest import build
 
 from .closed_loop import paper_model, simulate
 
@@ -93,11 +92,8 @@ def test_in_water_the_tips_track_while_the_base_floats():
 
 
 @pytest.fixture(scope="module")
-def ssp(tmp_path_factory):
-    out = tmp_path_factory.mktemp("build")
-    result = build(out)
-    assert result.returncode == 0, result.stderr
-    return out / "uvms_rac.ssp"
+def ssp(default_build):
+    return default_build / "uvms_rac.ssp"
 
 
 def cosim_run(ssp, out, *settings):

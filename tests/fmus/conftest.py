@@ -19,11 +19,8 @@ def build(out: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="session")
-def plant_fmu(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("build")
-    result = build(out)
-    assert result.returncode == 0, result.stderr
-    return out / "uvms_plant.fmu"
+def plant_fmu(default_build) -> Path:
+    return default_build / "uvms_plant.fmu"
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,6 @@ import pytest
 from pythonfmu.builder import FmuBuilder
 
 from fmus.common.portable import make_portable
-from tests.fmus.conftest import build as build_project
 from .portability_support import CLEAN_ENV
 
 HERE = Path(__file__).parent
@@ -46,12 +45,9 @@ def portable_source_fmu(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def real_build(tmp_path_factory) -> Path:
+def real_build(default_build) -> Path:
     """Our two FMUs and the closed-loop SSP, built by `python -m cosim.build` from this tree."""
-    out = tmp_path_factory.mktemp("real_build")
-    result = build_project(out)
-    assert result.returncode == 0, result.stderr
-    return out
+    return default_build
 
 
 def _wheel_tbb(private_dir: Path) -> Path | None:

@@ -5,15 +5,11 @@ import textwrap
 
 import pytest
 
-from ..fmus.conftest import build
 
 
 @pytest.fixture(scope="session")
-def system(tmp_path_factory):
-    out = tmp_path_factory.mktemp("build")
-    done = build(out)
-    assert done.returncode == 0, done.stderr
-    return out / "uvms_rac.ssp"
+def system(default_build):
+    return default_build / "uvms_rac.ssp"
 
 
 @pytest.fixture
