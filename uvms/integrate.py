@@ -6,9 +6,9 @@ State y = [r0 (3), quaternion (4), φ (n), v0 (3), ω0 (3), φ̇ (n)]. Two schem
 The quaternion is integrated as a 4-vector and renormalised after every (sub-)step, which keeps
 the error of the unit constraint at round-off without changing the order of the scheme.
 
-An optional base wrench given in the base frame Σ_0 as a function of the time into the step
-(thrusters fixed on the base, uvms/thrusters.py) is added to the held input, rotated into Σ_I
-with the attitude of each stage: it turns with the base during the step.
+Optional thrusters fixed on the base (uvms/thrusters.py) add their wrench, given in the base frame
+Σ_0 as a function of the time into the step, to the held input, rotated into Σ_I with the
+attitude of each stage: it turns with the base during the step.
 """
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ class Integrator:
         self._y_new = np.zeros(n)
         self._err = np.zeros(n)
         self.evaluations = 0
-        self._base_wrench = None
+        self._thrusters = None
         self._u = np.zeros(model.nv)
         self._wrench = np.zeros(6)
         self._rotation = np.zeros((3, 3))
@@ -82,8 +82,9 @@ class Integrator:
         q, qd = y[:nq], y[nq:]
         if not np.isfinite(y).all():     # else the failed Cholesky of M would be the message
             raise StateNotFinite("the state of the integration is not finite")
-        if self._base_wrench is not None:
-            wrench, R = self._base_wrench(t, self._wrench), matrix_from_quaternion(q[3:7], self._rotation)
+        if self._thrusters is not None:
+            wrench = self._thrusters.base_wrench(t, self._wrench)
+            R = matrix_from_quaternion(q[3:7], self._rotation)
             np.copyto(self._u, u)
             u = self._u
             u[:3] += R @ wrench[:3]
@@ -95,18 +96,19 @@ class Integrator:
         self.evaluations += 1
         return out
 
-    def advance(self, y, u, h: float, base_wrench=None) -> np.ndarray:
+    def advance(self, y, u, h: float, thrusters=None) -> np.ndarray:
         """y(t) → y(t + h) in place, u held constant.
 
-        base_wrench(s, out) → out: a wrench (force; torque about r0) in Σ_0 at s ∈ [0, h] into
-        the step, added to u's base part in Σ_I with each stage's attitude."""
+        thrusters: a uvms.thrusters.ThrusterSet whose step has begun; its wrench
+        `base_wrench(s)` (force; torque about r0) in Σ_0 at s ∈ [0, h] into the step is added to
+        u's base part in Σ_I with each stage's attitude."""
         if h <= 0.0:
             return y
-        if self.method == "rk4" and base_wrench is None:
+        if self.method == "rk4":
             fast = compiled(self.model)
             if fast is not None:
-                return self._rk4_compiled(fast, y, u, h)
-        self._base_wrench = base_wrench
+                return self._rk4_compiled(fast, y, u, h, thrusters)
+        self._thrusters = thrusters
         try:
             if self.method == "rk4":
                 steps = max(1, math.ceil(h / self.max_step - 1e-9))
@@ -116,12 +118,12 @@ class Integrator:
             else:
                 self._dopri5(y, u, h)
         finally:
-            self._base_wrench = None
+            self._thrusters = None
         return y
 
-    def _rk4_compiled(self, fast, y, u, h):
+    def _rk4_compiled(self, fast, y, u, h, thrusters):
         """The same sub-steps in one kernel call (the state and inputs copied in and out)."""
-        status = fast.rk4_advance(self.data, y, u, h, self.max_step)
+        status = fast.rk4_advance(self.data, y, u, h, self.max_step, thrusters)
         self.evaluations += 4 * max(1, math.ceil(h / self.max_step - 1e-9))
         if status == INPUT_NOT_FINITE:
             raise ValueError(f"integrator input u has non-finite components: {np.asarray(u).tolist()}")

@@ -413,14 +413,46 @@ static int all_finite(const double *x, int n)
     return 1;
 }
 
-/* dy/dt = [ṙ0; q̇uat; φ̇; q̈2] as Integrator.derivative; a stage state that is not finite (the
-   motion blew up) is reported as such, not as the failed Cholesky of the mass matrix it makes */
-static int derivative(const uvms_model *m, const double *y, const double *u, double *out)
+/* u with the thrusters' wrench at s into the step added to its base rows, rotated into Σ_I with
+   the attitude of the stage state's quaternion (not normalised, as Integrator.derivative) */
+static void add_thrust(const uvms_thrusters *th, const double *quat, double s, double *u)
 {
-    int nq = 7 + m->nj;
-    if (!all_finite(y, nq + 6 + m->nj))
+    double thrust[th->k], wrench[6], R[9], rotated[3];
+    for (int i = 0; i < th->k; i++) {
+        thrust[i] = th->command[i];
+        if (th->time_constant[i] > 0.0)
+            thrust[i] += (th->start[i] - th->command[i]) * exp(-s / th->time_constant[i]);
+    }
+    for (int r = 0; r < 6; r++) {
+        double sum = 0.0;
+        for (int i = 0; i < th->k; i++)
+            sum += th->B[th->k * r + i] * thrust[i];
+        wrench[r] = sum;
+    }
+    quaternion_matrix(quat, R);
+    for (int part = 0; part < 6; part += 3) {
+        mat3_vec(R, wrench + part, rotated);
+        for (int e = 0; e < 3; e++)
+            u[part + e] += rotated[e];
+    }
+}
+
+/* dy/dt = [ṙ0; q̇uat; φ̇; q̈2] at s into the step as Integrator.derivative; a stage state that is
+   not finite (the motion blew up) is reported as such, not as the failed Cholesky of the mass
+   matrix it makes */
+static int derivative(const uvms_model *m, const double *y, const double *u, const uvms_thrusters *th,
+                      double s, double *out)
+{
+    int nq = 7 + m->nj, nv = 6 + m->nj;
+    if (!all_finite(y, nq + nv))
         return UVMS_STATE_NOT_FINITE;
     const double *q = y, *qd = y + nq, *quat = q + 3, *w = qd + 3;
+    double with_thrust[nv];
+    if (th) {
+        memcpy(with_thrust, u, nv * sizeof(double));
+        add_thrust(th, quat, s, with_thrust);
+        u = with_thrust;
+    }
     memcpy(out, qd, 3 * sizeof(double));
     out[3] = 0.5 * (-w[0] * quat[1] - w[1] * quat[2] - w[2] * quat[3]);
     out[4] = 0.5 * (w[0] * quat[0] + w[1] * quat[3] - w[2] * quat[2]);
@@ -430,8 +462,10 @@ static int derivative(const uvms_model *m, const double *y, const double *u, dou
     return uvms_forward_dynamics(m, q, qd, u, out + nq);
 }
 
-/* y(t) → y(t + h) in place by classical RK4 with ⌈h / max_step⌉ equal sub-steps, u held. */
-int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step)
+/* y(t) → y(t + h) in place by classical RK4 with ⌈h / max_step⌉ equal sub-steps, u held; each
+   stage evaluates the thrusters (if any) at its own time into the step, as Integrator._rk4. */
+int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step,
+                     const uvms_thrusters *th)
 {
     int n = 2 * (7 + m->nj) - 1, status;
     if (!all_finite(u, 6 + m->nj))
@@ -443,19 +477,20 @@ int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, 
         steps = 1;
     double dt = h / steps, k0[n], k1[n], k2[n], k3[n], tmp[n];
     for (int s = 0; s < steps; s++) {
-        if ((status = derivative(m, y, u, k0)))
+        double t0 = s * dt;
+        if ((status = derivative(m, y, u, th, t0, k0)))
             return status;
         for (int e = 0; e < n; e++)
             tmp[e] = k0[e] * (0.5 * dt) + y[e];
-        if ((status = derivative(m, tmp, u, k1)))
+        if ((status = derivative(m, tmp, u, th, t0 + 0.5 * dt, k1)))
             return status;
         for (int e = 0; e < n; e++)
             tmp[e] = k1[e] * (0.5 * dt) + y[e];
-        if ((status = derivative(m, tmp, u, k2)))
+        if ((status = derivative(m, tmp, u, th, t0 + 0.5 * dt, k2)))
             return status;
         for (int e = 0; e < n; e++)
             tmp[e] = k2[e] * dt + y[e];
-        if ((status = derivative(m, tmp, u, k3)))
+        if ((status = derivative(m, tmp, u, th, t0 + dt, k3)))
             return status;
         for (int e = 0; e < n; e++)
             y[e] += (dt / 6.0) * ((((k1[e] + k2[e]) * 2.0) + k0[e]) + k3[e]);
@@ -525,9 +560,9 @@ void uvms_publish(const uvms_model *m, const double *y, double *state_out, doubl
 }
 
 int uvms_plant_step(const uvms_model *m, double *y, const double *u, double h, double max_step,
-                    double *state_out, double *arm_out)
+                    const uvms_thrusters *thrusters, double *state_out, double *arm_out)
 {
-    int status = uvms_rk4_advance(m, y, u, h, max_step);
+    int status = uvms_rk4_advance(m, y, u, h, max_step, thrusters);
     if (status == 0)
         uvms_publish(m, y, state_out, arm_out);
     return status;

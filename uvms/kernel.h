@@ -3,7 +3,7 @@
 #ifndef UVMS_KERNEL_H
 #define UVMS_KERNEL_H
 
-#define UVMS_ABI_VERSION 2
+#define UVMS_ABI_VERSION 3
 
 /* statuses besides 0 (ok) and a Cholesky failure j > 0 (the leading minor j is not positive) */
 #define UVMS_INPUT_NOT_FINITE (-1)
@@ -31,6 +31,17 @@ typedef struct {
     const double *tip_offset;       /* n_arms × 3: tip in the last link's frame */
 } uvms_model;
 
+/* Thrusters fixed on the base over one step, the command held (uvms.thrusters.ThrusterSet's
+ * arrays): thrust_i(s) = c_i + (start_i − c_i)·e^{−s/τ_i} (τ_i = 0: c_i) at s into the step, whose
+ * wrench B·thrust(s) in Σ_0 each stage adds to u's base rows rotated into Σ_I with its attitude. */
+typedef struct {
+    int k;
+    const double *B;                /* 6 × k: column i is thruster i's wrench per newton */
+    const double *command;          /* k: c */
+    const double *start;            /* k: the thrust at the step's start */
+    const double *time_constant;    /* k: τ [s], 0 = instantaneous */
+} uvms_thrusters;
+
 /* The RAC law's constants (uvms.rac.Rac) for a square task space, m = nv. */
 typedef struct {
     int m;
@@ -52,9 +63,11 @@ int uvms_rac_step(const uvms_model *m, const uvms_rac *r, const double *q, const
                   double *x, double *e_x, double *u, double *sigma_min, uvms_rac_signals *out);
 int uvms_forward_dynamics(const uvms_model *m, const double *q, const double *qd, const double *u, double *qdd);
 int uvms_inverse_dynamics(const uvms_model *m, const double *q, const double *qd, const double *qdd, double *tau);
-int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step);
+/* thrusters may be NULL (none): the base wrench is then u's base rows alone */
+int uvms_rk4_advance(const uvms_model *m, double *y, const double *u, double h, double max_step,
+                     const uvms_thrusters *thrusters);
 void uvms_publish(const uvms_model *m, const double *y, double *state_out, double *arm_out);
 int uvms_plant_step(const uvms_model *m, double *y, const double *u, double h, double max_step,
-                    double *state_out, double *arm_out);
+                    const uvms_thrusters *thrusters, double *state_out, double *arm_out);
 
 #endif

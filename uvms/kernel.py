@@ -39,7 +39,7 @@ COMPILER = "gcc"
 # operations (no -ffast-math, no -march=native: the library ships inside the FMUs)
 FLAGS = ("-std=c99", "-O3", "-fno-math-errno", "-fPIC", "-shared")
 BACKENDS = ("auto", "compiled", "numpy")
-ABI_VERSION = 2
+ABI_VERSION = 3
 
 INPUT_NOT_FINITE = -1
 STATE_NOT_FINITE = -2
@@ -142,8 +142,8 @@ def _load():
         raise KernelUnavailable(f"{path} has ABI {lib.uvms_abi_version()}, not {ABI_VERSION}")
     pointer, double = ctypes.c_void_p, ctypes.c_double
     for name, args in (("uvms_forward_dynamics", [pointer] * 5), ("uvms_inverse_dynamics", [pointer] * 5),
-                       ("uvms_rk4_advance", [pointer, pointer, pointer, double, double]),
-                       ("uvms_plant_step", [pointer, pointer, pointer, double, double, pointer, pointer]),
+                       ("uvms_rk4_advance", [pointer, pointer, pointer, double, double, pointer]),
+                       ("uvms_plant_step", [pointer, pointer, pointer, double, double, pointer, pointer, pointer]),
                        ("uvms_publish", [pointer] * 4),
                        ("uvms_rac_step", [pointer] * 5 + [ctypes.c_int] + [pointer] * 8)):
         function = getattr(lib, name)
@@ -160,6 +160,11 @@ class _ModelStruct(ctypes.Structure):
         ("net_weight", ctypes.c_void_p), ("weight_moment", ctypes.c_void_p), ("gravity", ctypes.c_void_p),
         ("current", ctypes.c_void_p), ("tip_body", ctypes.c_void_p), ("arm_first_body", ctypes.c_void_p),
         ("tip_offset", ctypes.c_void_p)]
+
+
+class _ThrustersStruct(ctypes.Structure):
+    _fields_ = [("k", ctypes.c_int)] + [(name, ctypes.c_void_p) for name in
+                                        ("B", "command", "start", "time_constant")]
 
 
 class _RacStruct(ctypes.Structure):
@@ -242,31 +247,64 @@ class CompiledModel:
         data.tau[:] = b.out
         return data.tau
 
-    def rk4_advance(self, data, y, u, h, max_step) -> int:
-        """uvms_rk4_advance on y in place; the kernel status."""
+    def rk4_advance(self, data, y, u, h, max_step, thrusters=None) -> int:
+        """uvms_rk4_advance on y in place, with the wrench of `thrusters` (a ThrusterSet whose
+        step has begun) if given; the kernel status."""
         b = self.buffers(data)
         b.y[:] = y
         b.u[:] = u
-        status = self.lib.uvms_rk4_advance(self.address, b.y_, b.u_, h, max_step)
+        status = self.lib.uvms_rk4_advance(self.address, b.y_, b.u_, h, max_step,
+                                           None if thrusters is None else compiled_thrusters(thrusters).address)
         y[:] = b.y
         return status
 
-    def plant_stepper(self, y, u, state_out, arm_out, max_step):
+    def plant_stepper(self, y, u, state_out, arm_out, max_step, thrusters=None):
         """A function h → status doing a whole plant step (RK4, then the published outputs, see
         kernel.c uvms_plant_step) on arrays whose addresses are taken here, once (the function
-        keeps the arrays alive)."""
-        for array in (y, u, state_out, arm_out):
-            if not (array.flags.c_contiguous and array.dtype == np.float64):
-                raise ValueError("plant_stepper needs C-contiguous float64 arrays")
+        keeps the arrays alive). With `thrusters` (a ThrusterSet), u is the joint input and the
+        base wrench the thrusters' over the step: the caller begins and finishes each step."""
+        _require_buffers("plant_stepper", (y, u, state_out, arm_out))
         step, model = self.lib.uvms_plant_step, self.address
         y_, u_, state_, arm_ = (_address(a) for a in (y, u, state_out, arm_out))
-        return lambda h, _keep=(self, y, u, state_out, arm_out): step(model, y_, u_, h, max_step, state_, arm_)
+        packed = None if thrusters is None else compiled_thrusters(thrusters)
+        thrusters_ = None if packed is None else packed.address
+        return lambda h, _keep=(self, y, u, state_out, arm_out, packed): step(model, y_, u_, h, max_step,
+                                                                             thrusters_, state_, arm_)
 
     def publisher(self, y, state_out, arm_out):
         """A function () → None writing the published outputs of y (kernel.c uvms_publish)."""
         publish, model = self.lib.uvms_publish, self.address
         y_, state_, arm_ = (_address(a) for a in (y, state_out, arm_out))
         return lambda _keep=(self, y, state_out, arm_out): publish(model, y_, state_, arm_)
+
+
+def _require_buffers(user, arrays):
+    for array in arrays:
+        if not (array.flags.c_contiguous and array.dtype == np.float64):
+            raise ValueError(f"{user} needs C-contiguous float64 arrays")
+
+
+class CompiledThrusters:
+    """A ThrusterSet's constants and held command as the kernel reads them: pointers into the
+    set's own arrays, which it updates in place every step (so packing once is enough)."""
+
+    def __init__(self, thrusters):
+        self.arrays = (thrusters.B, thrusters.command, thrusters.start_thrust, thrusters.time_constant)
+        _require_buffers("the thruster kernel", self.arrays)
+        self.struct = _ThrustersStruct(thrusters.count, *(_address(a) for a in self.arrays))
+        self.address = ctypes.addressof(self.struct)
+
+    def packs(self, thrusters) -> bool:
+        """Whether these are still the set's arrays (a replaced array would leave a stale pointer)."""
+        current = (thrusters.B, thrusters.command, thrusters.start_thrust, thrusters.time_constant)
+        return all(mine is theirs for mine, theirs in zip(self.arrays, current))
+
+
+def compiled_thrusters(thrusters) -> CompiledThrusters:
+    packed = thrusters.__dict__.get("_compiled")
+    if packed is None or not packed.packs(thrusters):
+        packed = thrusters._compiled = CompiledThrusters(thrusters)
+    return packed
 
 
 class _Buffers:

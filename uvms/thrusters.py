@@ -67,9 +67,12 @@ def unreachable_wrenches(thrusters) -> list[str]:
 class ThrusterSet:
     """The thrusters of one plant: constants, and the thrust state `thrust` (N, per thruster).
 
-    Per communication step: `command_from_wrench` (or `command_direct`) sets the held command,
-    `base_wrench(t, out)` is the wrench in Σ_0 at time t into the step (what the integrator
-    applies, rotated with the base), `finish_step(h)` moves the thrust state to the step's end.
+    Per communication step: `begin_step` sets the held command (`command_from_wrench` or
+    `command_direct`) and notes the thrust at the start, `base_wrench(t, out)` is the wrench in
+    Σ_0 at time t into the step (what the integrator applies, rotated with the base),
+    `finish_step(h)` moves the thrust state to the step's end. The compiled kernel reads B,
+    `command`, `start_thrust` and `time_constant` through pointers taken once
+    (uvms.kernel.compiled_thrusters): they are updated in place, never replaced.
     """
 
     def __init__(self, thrusters):
@@ -88,7 +91,7 @@ class ThrusterSet:
         self.thrust = np.zeros(k)
         self.command = np.zeros(k)
         self.scale = 1.0                     # the last allocation's saturation factor s
-        self._start = np.zeros(k)            # thrust at the step's start
+        self.start_thrust = np.zeros(k)      # thrust at the step's start
         self._now = np.zeros(k)
         self._rotation = np.zeros((3, 3))
         self._wrench = np.zeros(6)
@@ -116,15 +119,12 @@ class ThrusterSet:
         self.scale = 1.0
         return self.command
 
-    def start_step(self) -> None:
-        self._start[:] = self.thrust
-
     def thrust_at(self, t: float, out) -> np.ndarray:
         """Thrusts at t into the step: the exact solution of the lag with the command held."""
         out[:] = self.command
         if self.lagged.any():
             lag = self.lagged
-            out[lag] += (self._start[lag] - self.command[lag]) * np.exp(-t / self.time_constant[lag])
+            out[lag] += (self.start_thrust[lag] - self.command[lag]) * np.exp(-t / self.time_constant[lag])
         return out
 
     def base_wrench(self, t: float, out) -> np.ndarray:
@@ -134,10 +134,11 @@ class ThrusterSet:
     def finish_step(self, h: float) -> None:
         self.thrust_at(h, self.thrust)
 
-    def advance(self, integrator, y, u, h: float, commands=None) -> np.ndarray:
-        """One communication step of the plant state y with u held: u's base part (Σ_I) is the
-        commanded wrench, allocated with the attitude at the step's start, unless `commands`
-        gives the thrusts directly; the joint torques act as they are."""
+    def begin_step(self, y, u, commands=None) -> np.ndarray:
+        """Set the command held over a step from the state y and the input u: u's base part (Σ_I)
+        is the commanded wrench, allocated with the attitude at the step's start, unless
+        `commands` gives the thrusts directly. Returns the input the integrator then holds: u
+        with its base part zero (the thrusters replace it), the joint torques as they are."""
         R = matrix_from_quaternion(y[3:7], self._rotation)
         if commands is None:
             self._wrench[:3] = u[:3] @ R            # Rᵀ·f: into Σ_0
@@ -145,11 +146,20 @@ class ThrusterSet:
             self.command_from_wrench(self._wrench)
         else:
             self.command_direct(commands)
-        if self._joint_input is None or self._joint_input.shape != u.shape:
-            self._joint_input = np.zeros(u.shape)
-        self._joint_input[6:] = u[6:]
-        self.start_step()
-        integrator.advance(y, self._joint_input, h, base_wrench=self.base_wrench)
+        joint_input = self.joint_input(len(u))
+        joint_input[6:] = u[6:]
+        self.start_thrust[:] = self.thrust
+        return joint_input
+
+    def joint_input(self, nv: int) -> np.ndarray:
+        """The buffer `begin_step` returns (one array for the set's life, for a fixed nv)."""
+        if self._joint_input is None or self._joint_input.size != nv:
+            self._joint_input = np.zeros(nv)
+        return self._joint_input
+
+    def advance(self, integrator, y, u, h: float, commands=None) -> np.ndarray:
+        """One communication step of the plant state y with u held (see `begin_step`)."""
+        integrator.advance(y, self.begin_step(y, u, commands), h, thrusters=self)
         self.finish_step(h)
         return y
 

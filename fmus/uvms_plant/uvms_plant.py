@@ -4,7 +4,8 @@ Variables as in docs/interface.md; `n` (joints per arm) comes from the robot fil
 FMU was built for (resources/robot.toml). The model is built from the parameters when
 initialisation ends; each communication step integrates the state with the inputs held.
 A robot with thrusters gets the thruster variables (`_declare_thrusters`): its base wrench is
-then what its thrusters deliver (uvms/thrusters.py), integrated by the numpy Integrator.
+then what its thrusters deliver (uvms/thrusters.py); the allocation runs here, the integration
+with the thrusters' wrench in the same kernel call as without them.
 """
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
@@ -177,9 +178,11 @@ class UvmsPlant(Fmi2Slave):
             arm_block = io.span(f"{self.arms[0]}.tip.position", "momentum.angular")
             if arm_block.size == sum(6 + 3 * len(arm.links) for arm in self.robot.arms) + 7:
                 self._compiled_publish = fast.publisher(y, state_block, arm_block)
-                if self.integrator.method == "rk4" and self.thrusters is None:
-                    self._compiled_step = fast.plant_stepper(y, self.u, state_block, arm_block,
-                                                             self.integrator.max_step)
+                if self.integrator.method == "rk4":
+                    # with thrusters the kernel holds the joint input, whose base part they replace
+                    held = self.u if self.thrusters is None else self.thrusters.joint_input(model.nv)
+                    self._compiled_step = fast.plant_stepper(y, held, state_block, arm_block,
+                                                             self.integrator.max_step, self.thrusters)
         if not self._mass_matrix_factorises():
             # M is positive definite at every finite configuration of a physical robot, so a
             # Cholesky failure in a later step can only be the motion blowing up (see _refuse)
@@ -191,19 +194,24 @@ class UvmsPlant(Fmi2Slave):
     @reports_errors
     def do_step(self, current_time, step_size):
         self.interface.check_step(current_time, step_size)
+        thrusters = self.thrusters
         if self._compiled_step is not None:
+            if thrusters is not None:
+                self._require_finite_inputs()
+                thrusters.begin_step(self.y, self.u, self.direct_commands)
             status = self._compiled_step(step_size)   # RK4 and the outputs in one kernel call
             if status:
                 self._refuse(status, current_time, step_size)
+            if thrusters is not None:
+                thrusters.finish_step(step_size)
+                self._publish_thrusters()
             return True
-        np.isfinite(self.u, out=self.finite_u)
-        if not self.finite_u.all():
-            self.interface.require_finite(*self.input_groups)
+        self._require_finite_inputs()
         try:
-            if self.thrusters is None:
+            if thrusters is None:
                 self.integrator.advance(self.y, self.u, step_size)
             else:
-                self._advance_with_thrusters(step_size)
+                thrusters.advance(self.integrator, self.y, self.u, step_size, self.direct_commands)
         except StateNotFinite:
             self._refuse(STATE_NOT_FINITE, current_time, step_size)
         except uvms.SingularMassMatrix:
@@ -238,11 +246,15 @@ class UvmsPlant(Fmi2Slave):
 
     _get_fmu_state, _set_fmu_state, _fmu_state_to_bytes, _fmu_state_from_bytes = fmu_state_hooks()
 
-    def _advance_with_thrusters(self, step_size):
-        # every input must be finite, also the one the command mode leaves unused
-        if not np.isfinite(self.interface["thruster.command"]).all():
+    def _require_finite_inputs(self):
+        """Checked before the step: the thrusters' allocation would spread a non-finite input
+        over every thruster. With thrusters every input must be finite, also the one the
+        command mode leaves unused."""
+        np.isfinite(self.u, out=self.finite_u)
+        if not self.finite_u.all():
+            self.interface.require_finite(*self.input_groups)
+        if self.thrusters is not None and not np.isfinite(self.interface["thruster.command"]).all():
             self.interface.require_finite("thruster.command")
-        self.thrusters.advance(self.integrator, self.y, self.u, step_size, self.direct_commands)
 
     def _hidden_state(self):
         # the inputs u and the parameters the model was built from are variables, saved anyway
@@ -282,7 +294,10 @@ class UvmsPlant(Fmi2Slave):
         else:
             self._publish_with_numpy()
         if self.thrusters is not None:
-            out = self.outputs
-            out["thrust"][:] = self.thrusters.thrust
-            out["scale"][0] = self.thrusters.scale
-            self.thrusters.applied_wrench(self.y, out["applied"])
+            self._publish_thrusters()
+
+    def _publish_thrusters(self):
+        out = self.outputs
+        out["thrust"][:] = self.thrusters.thrust
+        out["scale"][0] = self.thrusters.scale
+        self.thrusters.applied_wrench(self.y, out["applied"])
