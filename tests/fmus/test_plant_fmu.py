@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy import extract
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 
@@ -100,27 +102,70 @@ def test_non_finite_input_is_refused_at_the_step(plant, capsys):
     assert "arm_L.tau[2] = nan is not finite" in capsys.readouterr().out
 
 
-def test_compiled_and_numpy_backends_publish_the_same_outputs(plant_dir):
-    """The FMU on the compiled kernel (one call per step) and on the numpy reference: every
-    output after 50 steps, with inputs and a current, to what 50 steps of round-off allow."""
+def backend_outputs(unzip_dir, parameters, inputs, booleans=None, steps=50):
+    """Every Real output after `steps` steps of 0.01 s, on the numpy and the compiled backend
+    (and "names": the outputs' names)."""
     from uvms import kernel
 
     outputs = {}
     for backend in ("numpy", "compiled"):
         previous = kernel.set_backend(backend)
         try:
-            plant = Plant(plant_dir, f"backend_{backend}")
-            plant.initialise({"fluid.current[1]": 0.2, "init.base.rpy[2]": 0.3, "init.arm_L.qd[1]": 0.5})
-            plant.set({"arm_R.tau[1]": 2.0, "base.force[3]": 3.0, "base.torque[2]": -1.0})
-            for k in range(50):
+            plant = Plant(unzip_dir, f"backend_{backend}")
+            plant.fmu.setupExperiment(startTime=0.0)
+            plant.fmu.enterInitializationMode()
+            plant.set(parameters)
+            for name, value in (booleans or {}).items():
+                plant.fmu.setBoolean([plant.vr[name]], [value])
+            plant.fmu.exitInitializationMode()
+            plant.set(inputs)
+            for k in range(steps):
                 plant.fmu.doStep(k * 0.01, 0.01)
-            outputs[backend] = np.array(plant.get(*plant.names("output")))
+            outputs["names"] = plant.names("output")
+            outputs[backend] = np.array(plant.get(*outputs["names"]))
             plant.close()
         finally:
             kernel.set_backend(previous)
+    return outputs
+
+
+def assert_same_outputs(outputs):
     assert np.abs(outputs["numpy"]).max() > 0.1
     assert not np.array_equal(outputs["compiled"], outputs["numpy"])   # two paths did run
     assert np.abs(outputs["compiled"] - outputs["numpy"]).max() <= 1e-10 * np.abs(outputs["numpy"]).max()
+
+
+def test_compiled_and_numpy_backends_publish_the_same_outputs(plant_dir):
+    """The FMU on the compiled kernel (one call per step) and on the numpy reference: every
+    output after 50 steps, with inputs and a current, to what 50 steps of round-off allow."""
+    assert_same_outputs(backend_outputs(
+        plant_dir, {"fluid.current[1]": 0.2, "init.base.rpy[2]": 0.3, "init.arm_L.qd[1]": 0.5},
+        {"arm_R.tau[1]": 2.0, "base.force[3]": 3.0, "base.torque[2]": -1.0}))
+
+
+@pytest.fixture(scope="module")
+def thruster_plant_dir(sized_thrusters_build, tmp_path_factory) -> Path:
+    return Path(extract(sized_thrusters_build / "uvms_plant.fmu", unzipdir=tmp_path_factory.mktemp("thruster_plant")))
+
+
+@pytest.mark.parametrize("direct", (False, True), ids=("allocated", "direct"))
+def test_a_thruster_plant_publishes_the_same_outputs_on_both_backends(thruster_plant_dir, direct):
+    """paper_thrusters: the thrust, saturation and applied wrench as well as the motion, with
+    a wrench (or commands) beyond the thrusters' limits for part of the time."""
+    parameters = {"fluid.current[1]": 0.2, "init.base.rpy[3]": 0.4, "init.base.angular_velocity[3]": 0.3}
+    inputs = {"arm_R.tau[1]": 2.0, "arm_L.tau[2]": -1.0}
+    if direct:
+        inputs.update({f"thruster.command[{i}]": 0.6 * (-1) ** i * i for i in range(1, 9)})
+    else:
+        inputs.update({"base.force[1]": 3.0, "base.force[3]": -2.0, "base.torque[3]": 0.5})
+    outputs = backend_outputs(thruster_plant_dir, parameters, inputs, {"thrusters.direct": direct})
+    assert_same_outputs(outputs)
+    published = dict(zip(outputs["names"], outputs["numpy"]))
+    if direct:   # command 1 within its limit, the others clipped
+        assert published["thruster.thrust[1]"] == pytest.approx(-0.6, rel=1e-6)
+        assert published["thruster.thrust[8]"] == pytest.approx(1.0, rel=1e-6)
+    else:
+        assert published["thrusters.scale"] < 0.9
 
 
 def test_setting_an_output_is_refused_by_name(plant, capsys):

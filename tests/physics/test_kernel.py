@@ -1,5 +1,6 @@
 """The compiled kernel against the numpy reference: same answers to round-off, on random states
 of both robots with the fluid's terms switched on and off; and how the library is found."""
+import dataclasses
 import os
 import subprocess
 import sys
@@ -13,6 +14,7 @@ from uvms import kernel
 from uvms.integrate import Integrator
 from uvms.rac import Rac, RacState, rac_step
 from uvms.rotations import matrix_from_quaternion, rpy_from_matrix
+from uvms.thrusters import ThrusterSet
 
 from .conftest import ROBOTS, make, random_state
 
@@ -198,3 +200,92 @@ def test_requested_compiled_backend_says_why_it_is_missing(tmp_path):
                                  "PYTHONPATH": str(ROOT), "UVMS_BACKEND": "compiled"})
     assert result.returncode != 0
     assert "KernelUnavailable: the compiled backend was requested but no C compiler (gcc) on PATH" in result.stderr
+
+
+# ------------------------------------------------------------------ thrusters on the base
+
+def thruster_layouts():
+    """The shipped layouts, and the sized one with every thruster instantaneous and with lagged
+    and instantaneous thrusters alternating (the kernel's per-thruster branch)."""
+    sized = uvms.load_robot("paper_thrusters")
+
+    def lag(choose):
+        return dataclasses.replace(sized, thrusters=tuple(
+            dataclasses.replace(t, time_constant=choose(i, t.time_constant)) for i, t in enumerate(sized.thrusters)))
+    return {"sized, lagged": sized, "tight": uvms.load_robot("paper_thrusters_tight"),
+            "instantaneous": lag(lambda i, tau: 0.0), "mixed lag": lag(lambda i, tau: tau * (i % 2) * (1 + i))}
+
+
+THRUSTER_LAYOUTS = thruster_layouts()
+
+
+def thruster_steps(robot, environment, y0, thrust0, inputs, max_step, direct):
+    """Communication steps of 0.01 s of a thruster plant from y0 with the thrust state thrust0,
+    one per row of `inputs` (u, or the direct commands): every state, thrust and scale."""
+    model = uvms.Model(robot, uvms.Environment(**environment))
+    thrusters, integrator = ThrusterSet(robot.thrusters), Integrator(model, method="rk4", max_step=max_step)
+    thrusters.thrust[:] = thrust0
+    y, u, states, thrusts, scales = y0.copy(), np.zeros(model.nv), [], [], []
+    for row in inputs:
+        if direct:
+            thrusters.advance(integrator, y, u, 0.01, row)
+        else:
+            thrusters.advance(integrator, y, row, 0.01)
+        states.append(y.copy())
+        thrusts.append(thrusters.thrust.copy())
+        scales.append(thrusters.scale)
+    return np.array(states), np.array(thrusts), np.array(scales)
+
+
+def thruster_inputs(robot, rng, count, direct, size):
+    """Wrenches (Σ_I, with joint torques) or thrust commands, `size` times what the thrusters give."""
+    nv = 6 + sum(len(arm.links) for arm in robot.arms)
+    limit = max(t.forward_limit for t in robot.thrusters)
+    if direct:
+        return rng.normal(size=(count, len(robot.thrusters))) * size * limit
+    inputs = rng.normal(size=(count, nv))
+    inputs[:, :6] *= size * limit
+    return inputs
+
+
+@pytest.mark.parametrize("layout", THRUSTER_LAYOUTS)
+@pytest.mark.parametrize("direct", (False, True), ids=("allocated", "direct"))
+@pytest.mark.parametrize("max_step", (0.01, 0.004))
+def test_a_thruster_step_agrees(layout, direct, max_step, rng):
+    """One step from random states, thrusts and commands, inside the limits and far beyond them:
+    the state's increment (h times the weighted stage derivatives) to 1e-12 relative; the thrust
+    state and the saturation factor are computed once, in Python, for both: equal."""
+    robot = THRUSTER_LAYOUTS[layout]
+    model = uvms.Model(robot, uvms.Environment(current=(0.2, 0.0, 0.05)))
+    saturated = []
+    for draw in range(16):
+        q, qd = random_state(model, rng)
+        y0 = np.concatenate([q, qd])
+        thrust0 = rng.uniform(-0.2, 0.2, len(robot.thrusters))
+        inputs = thruster_inputs(robot, rng, 1, direct, 0.3 if draw % 2 else 20.0)
+        (y_ref, t_ref, s_ref), (y_fast, t_fast, s_fast) = both(
+            lambda: thruster_steps(robot, dict(current=(0.2, 0.0, 0.05)), y0, thrust0, inputs, max_step, direct))
+        assert_close([y_ref[0] - y0], [y_fast[0] - y0])
+        assert np.array_equal(t_ref, t_fast) and np.array_equal(s_ref, s_fast)
+        if direct:
+            commands = inputs[0]
+            within = [-t.reverse_limit <= c <= t.forward_limit for c, t in zip(commands, robot.thrusters)]
+            saturated.append(not all(within))
+        else:
+            saturated.append(bool(s_ref[0] < 1.0))
+    assert any(saturated) and not all(saturated)
+
+
+@pytest.mark.parametrize("layout", ("sized, lagged", "tight", "mixed lag"))
+@pytest.mark.parametrize("direct", (False, True), ids=("allocated", "direct"))
+def test_thruster_trajectories_agree(layout, direct, rng):
+    """A second of steps with a new random input at every step: states and thrusts to 1e-10."""
+    robot = THRUSTER_LAYOUTS[layout]
+    model = uvms.Model(robot, uvms.Environment())
+    q, qd = random_state(model, rng, speed=0.2)
+    inputs = thruster_inputs(robot, rng, 100, direct, 1.0)
+    (y_ref, t_ref, _), (y_fast, t_fast, _) = both(
+        lambda: thruster_steps(robot, {}, np.concatenate([q, qd]), np.zeros(len(robot.thrusters)), inputs,
+                               0.005, direct))
+    assert np.linalg.norm(y_fast - y_ref) <= 1e-10 * np.linalg.norm(y_ref)
+    assert np.linalg.norm(t_fast - t_ref) <= 1e-10 * np.linalg.norm(t_ref)

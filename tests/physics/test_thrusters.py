@@ -329,10 +329,8 @@ def test_the_tight_robot_runs_through_the_master_and_saturates(thruster_fmus, tm
     assert (scale < 1.0).sum() > 100
 
 
-def test_the_sized_robot_runs_through_the_master_within_its_limits(tmp_path):
-    result = build(tmp_path / "build", "--robot", str(ROBOTS_DIR / "paper_thrusters.toml"))
-    assert result.returncode == 0, result.stderr
-    rows = master_run(tmp_path / "build" / "uvms_rac.ssp", tmp_path / "run", "--stop-time", "4")
+def test_the_sized_robot_runs_through_the_master_within_its_limits(sized_thrusters_build, tmp_path):
+    rows = master_run(sized_thrusters_build / "uvms_rac.ssp", tmp_path / "run", "--stop-time", "4")
     robot = uvms.load_robot("paper_thrusters")
     thrust = thrust_columns(rows, len(robot.thrusters))
     assert np.all([float(r["thrusters.scale"]) == 1.0 for r in rows])
