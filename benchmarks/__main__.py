@@ -237,12 +237,18 @@ def main(argv=None):
         print("  MuJoCo not installed (pip install '.[benchmark]'): no MuJoCo anchor")
 
     fmus = FmuBench(build_dir)
+    with tempfile.TemporaryDirectory() as thruster_build:
+        subprocess.run([sys.executable, "-m", "cosim.build", "--robot", "paper_thrusters", "--out", thruster_build],
+                       cwd=ROOT, check=True, capture_output=True)
+        thruster_fmus = FmuBench(Path(thruster_build))   # extracts the FMUs elsewhere
     steps = int(1000 * scale)
     step_rows = []
-    for name in ("uvms_plant", "rac_controller"):
-        before, after = (on(b, fmus.run, name, steps) for b in BACKENDS)
+    for label, bench, name in (("uvms_plant", fmus, "uvms_plant"),
+                               ("uvms_plant, paper_thrusters", thruster_fmus, "uvms_plant"),
+                               ("rac_controller", fmus, "rac_controller")):
+        before, after = (on(b, bench.run, name, steps) for b in BACKENDS)
         anchor = mj["two RK4 steps of 5 ms"] if mj and name == "uvms_plant" else None
-        step_rows.append([name, us(before), us(after), ratio(before, after), us(anchor), ratio(after, anchor)])
+        step_rows.append([label, us(before), us(after), ratio(before, after), us(anchor), ratio(after, anchor)])
     table("FMU doStep of 0.01 s through FMPy (inputs set, step, all Real outputs read), µs",
           ["FMU", "numpy (before)", "compiled (after)", "speed-up", "MuJoCo 2 x RK4 5 ms", "after / MuJoCo"],
           step_rows)
