@@ -126,8 +126,9 @@ def test_changed_sources_in_the_host_are_refused(plant_fmu, tmp_path):
     shutil.copytree(Path(__file__).resolve().parents[2] / "uvms", edited / "uvms",
                     ignore=shutil.ignore_patterns("__pycache__"))
     (edited / "uvms" / "dynamics.py").write_text((edited / "uvms" / "dynamics.py").read_text() + "\n# edit\n")
+    # no PYTHONPATH: a uvms on it (another checkout) would come before the edited copy
     report, log = host(tmp_path, [plant_fmu], env={"HOST_PATH": json.dumps([str(edited)]),
-                                                   "HOST_PRELOAD": json.dumps(["uvms"])})
+                                                   "HOST_PRELOAD": json.dumps(["uvms"]), "PYTHONPATH": ""})
     assert report["uvms_file"] == str(edited / "uvms" / "__init__.py")
     assert not report["runs"][0]["instantiated"]
     assert str(edited / "uvms") in log and "rebuild" in log
