@@ -157,11 +157,24 @@ def task_vector(rac: Rac, state: RacState) -> np.ndarray:
     return x
 
 
+def task_state(rac: Rac, state: RacState, q) -> np.ndarray:
+    """x(k), W(k) and S_0e(k) at the configuration q, as the law reads them in its mode."""
+    update_kinematics(rac.model, state.data, q)
+    x = task_vector(rac, state)
+    if rac.free_floating:
+        state.W[:6, :6], state.W[:6, 6:] = momentum_matrices(rac.model, state.data, q)
+    return x
+
+
+def smallest_singular_value(rac: Rac, s) -> float:
+    """σ_min(W) from W's singular values s (0 when there are fewer coordinates than tasks)."""
+    return float(s[-1]) if len(s) == rac.task.m else 0.0
+
+
 def pseudo_inverse_apply(rac: Rac, state: RacState, v, out) -> np.ndarray:
     """out = W♯·v (see `Rac`); records σ_min(W)."""
     U, s, Vt = np.linalg.svd(state.W, full_matrices=False)
-    sigma_min = float(s[-1]) if len(s) == rac.task.m else 0.0   # fewer coordinates than tasks
-    state.sigma_min = sigma_min
+    state.sigma_min = sigma_min = smallest_singular_value(rac, s)
     mu2 = 0.0
     if sigma_min < rac.sigma_threshold:
         mu2 = rac.damping ** 2 * (1.0 - (sigma_min / rac.sigma_threshold) ** 2)
@@ -181,10 +194,7 @@ def rac_step(rac: Rac, state: RacState, q, qd, reference) -> np.ndarray:
         return state.u
     T, task = rac.T, rac.task
     xd_prev, xd, xd_next = reference
-    update_kinematics(rac.model, state.data, q)
-    x = task_vector(rac, state)
-    if rac.free_floating:
-        state.W[:6, :6], state.W[:6, 6:] = momentum_matrices(rac.model, state.data, q)
+    x = task_state(rac, state, q)
     if state.k == 0:
         # no sample k − 1: no feedback from the past and no change of W to differentiate
         state.W_prev[:] = state.W
