@@ -111,7 +111,7 @@ class Integrator:
         self._thrusters = thrusters
         try:
             if self.method == "rk4":
-                steps = max(1, math.ceil(h / self.max_step - 1e-9))
+                steps = self._substeps(h)
                 dt = h / steps
                 for i in range(steps):
                     self._rk4(y, u, dt, i * dt)
@@ -124,7 +124,7 @@ class Integrator:
     def _rk4_compiled(self, fast, y, u, h, thrusters):
         """The same sub-steps in one kernel call (the state and inputs copied in and out)."""
         status = fast.rk4_advance(self.data, y, u, h, self.max_step, thrusters)
-        self.evaluations += 4 * max(1, math.ceil(h / self.max_step - 1e-9))
+        self.evaluations += 4 * self._substeps(h)
         if status == INPUT_NOT_FINITE:
             raise ValueError(f"integrator input u has non-finite components: {np.asarray(u).tolist()}")
         if status == STATE_NOT_FINITE:
@@ -132,6 +132,10 @@ class Integrator:
         if status > 0:
             raise SingularMassMatrix(f"mass matrix not positive definite (Cholesky: leading minor {status})")
         return y
+
+    def _substeps(self, h: float) -> int:
+        """⌈h / max_step⌉ (at least 1), with the kernel's tolerance for an h a multiple of max_step."""
+        return max(1, math.ceil(h / self.max_step - 1e-9))
 
     def _rk4(self, y, u, dt, t0=0.0):
         k, tmp = self._k, self._y

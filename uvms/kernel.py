@@ -289,15 +289,19 @@ class CompiledThrusters:
     set's own arrays, which it updates in place every step (so packing once is enough)."""
 
     def __init__(self, thrusters):
-        self.arrays = (thrusters.B, thrusters.command, thrusters.start_thrust, thrusters.time_constant)
+        self.arrays = self._read(thrusters)
         _require_buffers("the thruster kernel", self.arrays)
         self.struct = _ThrustersStruct(thrusters.count, *(_address(a) for a in self.arrays))
         self.address = ctypes.addressof(self.struct)
 
     def packs(self, thrusters) -> bool:
         """Whether these are still the set's arrays (a replaced array would leave a stale pointer)."""
-        current = (thrusters.B, thrusters.command, thrusters.start_thrust, thrusters.time_constant)
-        return all(mine is theirs for mine, theirs in zip(self.arrays, current))
+        return all(mine is theirs for mine, theirs in zip(self.arrays, self._read(thrusters)))
+
+    @staticmethod
+    def _read(thrusters):
+        """The set's arrays the kernel reads, in the order of kernel.h's uvms_thrusters."""
+        return (thrusters.B, thrusters.command, thrusters.start_thrust, thrusters.time_constant)
 
 
 def compiled_thrusters(thrusters) -> CompiledThrusters:
@@ -367,7 +371,7 @@ def compiled_rac(rac) -> CompiledRac | None:
     backend, or a task space that is not square)."""
     fast = compiled(rac.model)
     # the kernel's law is the base-controlled one: a free-floating Rac (issue 11) stays on numpy
-    if fast is None or rac.task.m != rac.model.nv or getattr(rac, "free_floating", False):
+    if fast is None or rac.task.m != rac.model.nv or rac.free_floating:
         return None
     packed = rac.__dict__.get("_compiled")
     if packed is None or packed.model is not fast:
