@@ -110,8 +110,7 @@ class Interface:
                 cls, getter = Boolean, (lambda i=index: bool(values[i]))
             else:
                 cls, getter = Real, (lambda i=index: values[i])
-            setter = None if var.causality == "output" else \
-                self._setter(slave, var, lambda v, i=index: values.__setitem__(i, v))
+            setter = self._setter(slave, var, lambda v, i=index: values.__setitem__(i, v))
             slave.register_variable(cls(
                 var.name, causality=Fmi2Causality[var.causality],
                 variability=Fmi2Variability[var.variability], initial=_INITIAL[var.causality],
@@ -159,30 +158,29 @@ class Interface:
         if after or (before and not self.initialised):
             self.values[index] = values
             return
-        slave = self._slave
-        for vr, value in zip(vrs, values):
-            var = slave.vars.get(vr)
-            if var is not None and isinstance(var, Real) and var.setter is None:
-                error = FmuError(f"{var.name} is an output: it cannot be set")
-                _report(slave, error)
-                raise error
-            Fmi2Slave.set_real(slave, [vr], [value])
+        Fmi2Slave.set_real(self._slave, vrs, values)
 
     def _setter(self, slave, var: Variable, store):
-        """`store`, refusing a fixed parameter once initialisation has built it into the model.
+        """`store`, refusing an output always and a fixed parameter once initialisation has built
+        it into the model.
 
         PythonFMU calls setters from its own set_real/set_boolean/set_string, outside any facade
         method, so the refusal reports itself."""
-        if var.variability != "fixed":
+        if var.causality != "output" and var.variability != "fixed":
             return store
 
         def set_value(value):
-            if self.initialised:
-                error = FmuError(f"{var.name} is a fixed parameter: it can be set only until "
-                                 f"initialisation ends, when it is built into the model")
-                _report(slave, error)
-                raise error
-            store(value)
+            if var.causality == "output":
+                message = f"{var.name} is an output: it cannot be set"
+            elif self.initialised:
+                message = (f"{var.name} is a fixed parameter: it can be set only until "
+                           f"initialisation ends, when it is built into the model")
+            else:
+                store(value)
+                return
+            error = FmuError(message)
+            _report(slave, error)
+            raise error
         return set_value
 
     def freeze(self) -> None:
