@@ -603,38 +603,33 @@ class _Loop:
         metrics = RunMetrics(names, self.units)
         recorded = n_steps // record_every + 1 + (n_steps % record_every != 0)
         sink.open(names, self.units, recorded)
-        # every communication point goes into the metrics, the recorded ones to the sink
-        block, every = np.empty((BLOCK_ROWS, self.n_columns)), np.empty((BLOCK_ROWS, self.n_columns))
-        filled = rows = seen = 0
+        # every communication point goes into the block and the metrics, every record_every-th
+        # (counted from row 0) on to the sink
+        block = np.empty((BLOCK_ROWS, self.n_columns))
+        filled = first = rows = 0       # rows in the block, index of its first row, rows recorded
         # `row` holds the last complete communication point, `fill` the one being computed
         row, fill = np.full(self.n_columns, np.nan), np.full(self.n_columns, np.nan)
         row[0] = start
 
-        def record(values):
-            nonlocal filled, rows
+        def keep(values):
+            nonlocal filled
             block[filled] = values
-            filled, rows = filled + 1, rows + 1
+            filled += 1
             if filled == BLOCK_ROWS:
                 flush()
 
-        def measure(values):
-            nonlocal seen
-            every[seen] = values
-            seen += 1
-            if seen == BLOCK_ROWS:
-                flush()
-
         def flush():
-            nonlocal filled, seen
-            if seen:
-                metrics.add(every[:seen])
-                seen = 0
+            nonlocal filled, first, rows
             if filled:
-                sink.write(block[:filled])
-                filled = 0
+                metrics.add(block[:filled])
+                chosen = block[(-first) % record_every:filled:record_every]
+                if len(chosen):
+                    sink.write(chosen)
+                    rows += len(chosen)
+                first, filled = first + filled, 0
 
         controller, plant = self.slaves["controller"], self.slaves["plant"]
-        k, last_recorded = None, None
+        k = None
         status, error = "completed", None
         with _Interruptible() as interrupt:
             try:
@@ -652,9 +647,7 @@ class _Loop:
                 self._exchange(row)
                 if not np.isfinite(row).all():
                     raise _Diverged(start, self._not_finite(row))
-                record(row)
-                measure(row)
-                last_recorded = 0
+                keep(row)
                 for k in range(n_steps):
                     if interrupt.requested:
                         status, error = "interrupted", f"interrupted by the user at t = {start + k * h:.6g} s"
@@ -675,10 +668,7 @@ class _Loop:
                     if not np.isfinite(fill).all():
                         raise _Diverged(fill[0], self._not_finite(fill))
                     row, fill = fill, row
-                    measure(row)
-                    if (k + 1) % record_every == 0:
-                        record(row)
-                        last_recorded = k + 1
+                    keep(row)
                     if progress is not None and k % 64 == 0:
                         progress((k + 1) / n_steps)
                 else:
@@ -692,13 +682,13 @@ class _Loop:
             except _Diverged as e:
                 status, error = "diverged", (f"state not finite at t = {e.t:.6g} s ({e.names}): the closed "
                                              f"loop diverged")
-        # the last complete row is kept even where record_every would skip it
-        complete = 0 if k is None else k + (status == "completed")
-        if last_recorded is not None and last_recorded != complete:
-            record(row)
         flush()
+        # the last complete row is recorded even where record_every would skip it
+        if first and (first - 1) % record_every:
+            sink.write(row[None, :])
+            rows += 1
         sink.close()
-        end_time = None if last_recorded is None else float(row[0])
+        end_time = float(row[0]) if first else None
         return _Outcome(status, error, end_time, rows, metrics.report())
 
     def _not_finite(self, values):
