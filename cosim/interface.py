@@ -5,8 +5,8 @@ robot; `joint_counts` reads them back from a model description or a list of name
 
 What a replacement of either half must declare (`required_variables`) is the signals of its
 role and nothing else: a third-party FMU has its own parameters and diagnostics. What the master
-uses when present (`optional_variables`, the diagnostic families of `OPTIONAL_FAMILIES`) is
-checked only where it exists: a variable of that name must then mean what ours does.
+uses when present (`optional_variables`) is checked only where it exists: a variable of that
+name must then mean what ours does.
 """
 
 import re
