@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..master import lost_exception_report
+from ..master import STATUS, _parse_value, lost_exception_report
 from . import STATUS_RULE, Outcome, checker_error, unreadable
 
 STEPS = 24                      # communication steps of a reference run
@@ -109,18 +109,9 @@ class Fmu:
         if unknown:
             raise ValueError(f"--set: {self.path.name} has no variable {', '.join(unknown)}")
         chosen = {n: text for n, text in (optional or {}).items() if n in self.variables}
-        self.parameters = {n: self._parse(n, text) for n, text in {**chosen, **parameters}.items()}
+        self.parameters = {n: _parse_value(self.variables[n].type, text, f"--set {n}", n)
+                           for n, text in {**chosen, **parameters}.items()}
         self.counter = 0
-
-    def _parse(self, name, text):
-        kind = self.variables[name].type
-        if kind == "Real":
-            return float(text)
-        if kind == "Boolean":
-            return str(text).strip().lower() in ("1", "true")
-        if kind in ("Integer", "Enumeration"):
-            return int(text)
-        return str(text)
 
     def stimulus(self, k, offset=0) -> np.ndarray:
         """Inputs at communication point k: small, deterministic, different per `offset` (so
@@ -222,8 +213,7 @@ def difference(fmu: Fmu, expected, got, first_row=0) -> str | None:
 
 
 def _status_name(status):
-    return ["fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"][status] \
-        if 0 <= status <= 5 else f"status {status}"
+    return f"fmi2{STATUS[status]}" if 0 <= status < len(STATUS) else f"status {status}"
 
 
 class Context:
