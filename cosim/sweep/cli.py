@@ -45,7 +45,7 @@ def default_system():
 def summary_table(study, rows):
     """Per coupling: how many cases completed, diverged, failed; each metric's range over the
     completed ones; the worst case."""
-    metrics = study.metrics or list(study.metric_units)
+    metrics = study.kept_metrics
     lines = []
     for coupling in study.couplings:
         mine = [r for r in rows if r["coupling"] == coupling]

@@ -121,8 +121,7 @@ class SweepTable:
     def __init__(self, path, study):
         self.path = Path(path)
         self.columns = list(FIXED_COLUMNS) + study.varied + (["coupling"] if "coupling" not in study.varied else []) \
-            + list(STATUS_COLUMNS) + (study.metrics or list(study.metric_units)) + list(TIMING_COLUMNS)
-        self.metrics = study.metrics or list(study.metric_units)
+            + list(STATUS_COLUMNS) + study.kept_metrics + list(TIMING_COLUMNS)
         self.rows = {}              # key -> row (as strings read back, or values written)
         self.file = None
 

@@ -43,7 +43,7 @@ def metric_figure(study, rows, path):
     """Rows of panels: one per metric, one column per varied parameter. Marker per coupling;
     in grid designs one colour per combination of the other parameters' values, and on log-log
     panels a power law fitted to each such series, its exponent in the legend."""
-    metrics = study.metrics or list(study.metric_units)
+    metrics = study.kept_metrics
     params = study.parameters
     fig, axes = plt.subplots(len(metrics), len(params), figsize=(4.4 * len(params) + 0.6, 2.6 * len(metrics) + 0.8),
                              squeeze=False, sharex="col")
@@ -126,7 +126,7 @@ def heatmap_figures(study, rows, out_dir, boundary=None):
     columns = len(study.couplings)
     n_rows = len(panels) // columns
     paths = []
-    errors = [m for m in (study.metrics or list(study.metric_units)) if m.endswith(".max")]
+    errors = [m for m in study.kept_metrics if m.endswith(".max")]
     for metric in errors:
         fig, axes = plt.subplots(n_rows, columns, figsize=(4.6 * columns + 1.2, 3.3 * n_rows + 0.6), squeeze=False,
                                  layout="constrained")

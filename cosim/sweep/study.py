@@ -16,10 +16,9 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-from fmpy import read_model_description
-
 from ..errors import CosimError
-from ..master import COUPLINGS, ROLES, _check_interface, _check_sampling_period, _parameter_values, sha256
+from ..master import (COUPLINGS, ROLES, _check_interface, _check_sampling_period, _model_description,
+                      _parameter_values, _sources, sha256)
 from ..paths import SSP_DIR
 from ..results import tracking_errors
 from ..ssd import read_system_structure
@@ -102,6 +101,11 @@ class Study:
     @property
     def varied(self):
         return [p.name for p in self.parameters]
+
+    @property
+    def kept_metrics(self):
+        """The metrics sweep.csv, the figures and the table show: metrics.keep, else all."""
+        return self.metrics or list(self.metric_units)
 
 
 def _fail(path, key, message):
@@ -243,15 +247,11 @@ def load_study(path, default_system=None):
     ssp = system if system is not None else default_system()
     with tempfile.TemporaryDirectory(prefix="cosim-study-") as workdir:
         structure = read_system_structure(ssp, Path(workdir))
-        descriptions, shown = {}, {}
-        for name, component in structure.components.items():
-            file = replacements.get(name, component.source)
-            shown[name] = file if name in replacements else f"{component.source_name} in {ssp}"
-            try:
-                descriptions[name] = read_model_description(str(file))
-            except Exception as e:      # FMPy raises bare Exceptions for every kind of damage
-                where = f"{path}: fixed.{name}" if name in replacements else f"{ssp}: component {name}"
-                raise StudyError(f"{where}: cannot read FMU {shown[name]}: {e}") from e
+        try:
+            sources, shown = _sources(structure, **{role: replacements.get(role) for role in ROLES})
+            descriptions = {name: _model_description(name, sources[name], shown[name]) for name in ROLES}
+        except CosimError as e:
+            raise StudyError(f"{path}: {e}") from e
     if replacements:
         try:
             _check_interface(structure, descriptions, shown)
@@ -277,7 +277,7 @@ def load_study(path, default_system=None):
         if m not in study.metric_units:
             _fail(path, "metrics.keep", f"unknown metric {m!r} (available: {', '.join(study.metric_units)})")
     for m in levels:
-        if m not in (keep or study.metric_units):
+        if m not in study.kept_metrics:
             _fail(path, f"figures.limits.{m}", "not a metric the study keeps")
     study.cases = _cases(study)
     _check_cases(path, study, structure, descriptions)
@@ -462,8 +462,9 @@ def _check_cases(path, study, structure, descriptions):
                 _fail(path, "fixed", f"{structure.path} has no {'base step' if step is None else 'stop time'}: "
                                      "give fixed.step and fixed.stop_time")
             _check_sampling_period(descriptions["controller"], values["controller"], step)
-            steps = (stop - structure.start_time) / step
-            if abs(steps - round(steps)) > 1e-9 * steps:
+            span = stop - structure.start_time
+            # simulate's own test, so that no case it would refuse passes here
+            if abs(round(span / step) * step - span) > 1e-9 * step:
                 raise CosimError(f"the stop time {stop:g} s is not a whole number of {step:g} s steps")
         except StudyError:
             raise
