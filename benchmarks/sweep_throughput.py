@@ -41,10 +41,9 @@ def study_file(directory, ssp, cases, stop_time):
 
 def sweep(study, workers, out):
     """One sweep on a LocalCluster of `workers`, started beforehand (its start timed apart)."""
-    from distributed import Client
     began = time.perf_counter()
-    _, cluster = open_client(None, workers)
-    with Client(cluster) as client:
+    client, cluster = open_client(None, workers)
+    with client:
         client.wait_for_workers(workers)
         startup = time.perf_counter() - began
         cpu = client.run(time.process_time)

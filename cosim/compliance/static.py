@@ -55,10 +55,6 @@ def _outcome(check, problems, good):
     return Outcome(check, "pass", good)
 
 
-def _xml(fmu: Path):
-    return open_fmu(fmu)
-
-
 def validate(fmu: Path, role) -> Outcome:
     from fmpy.validation import validate_fmu
 
@@ -105,14 +101,14 @@ def _schema_problems(root) -> list[str]:
 
 def schema(fmu: Path, role) -> Outcome:
     """The modelDescription against the FMI 2.0 XML schema (the one FMPy ships)."""
-    return _outcome("schema", _schema_problems(_xml(fmu)), "valid against fmi2ModelDescription.xsd")
+    return _outcome("schema", _schema_problems(open_fmu(fmu)), "valid against fmi2ModelDescription.xsd")
 
 
 def _schema_valid(check):
     """The checks of ModelStructure read indices as the schema types them: on a description
     the schema rejects they cannot apply (schema says why)."""
     def guarded(fmu: Path, role) -> Outcome:
-        problems = _schema_problems(_xml(fmu))
+        problems = _schema_problems(open_fmu(fmu))
         if problems:
             return Outcome(check.__name__.replace("_", "-"), "skip",
                            f"the modelDescription is not valid against the schema ({problems[0]})")
@@ -145,7 +141,7 @@ def _unit_definitions(root):
 def units(fmu: Path, role) -> Outcome:
     """FMI 2.0 §2.2.7: a unit (of a variable or of its declared type) names a Unit of
     UnitDefinitions, and a displayUnit needs such a unit. Units are optional."""
-    root = _xml(fmu)
+    root = open_fmu(fmu)
     defined = _unit_definitions(root)
     problems = []
     for t in root.iterfind("TypeDefinitions/SimpleType"):
@@ -165,7 +161,7 @@ def units(fmu: Path, role) -> Outcome:
 def units_declared(fmu: Path, role) -> Outcome:
     """Our recommendation (our FMUs meet it): every Real has a unit, so that a host can check
     and convert connections, and a displayUnit that its unit defines (FMI ignores others)."""
-    root = _xml(fmu)
+    root = open_fmu(fmu)
     defined = _unit_definitions(root)
     reals = _reals(root)
     problems = [f"{name}: no unit" for name, unit, _ in reals if unit is None]
@@ -262,7 +258,7 @@ def model_structure(fmu: Path, role) -> Outcome:
     Derivatives is present) the states and derivatives with initial approx/calculated, and the
     calculatedParameters, without duplicates, in ascending index order; dependencies are valid
     indices in ascending order, dependenciesKind has one entry per dependency."""
-    root = _xml(fmu)
+    root = open_fmu(fmu)
     variables = _Variables(root)
     structure = root.find("ModelStructure")
     kinds = [t for t in INTERFACE_TYPES if root.find(t) is not None]
@@ -336,7 +332,7 @@ def dependencies(fmu: Path, role) -> Outcome:
     independent variable; and dependenciesKind other than "dependent" only for Real unknowns.
     Naming more makes a host assume couplings that are not there (it never hides one), so the
     standard's definition is a recommendation here, not a rule."""
-    root = _xml(fmu)
+    root = open_fmu(fmu)
     variables = _Variables(root)
     structure = root.find("ModelStructure")
     states = set(_states(variables, structure))
