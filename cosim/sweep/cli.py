@@ -73,13 +73,12 @@ def run(args):
     except ImportError as e:
         raise CosimError(f"python -m cosim.sweep needs Dask ({e}): pip install 'uvms-cosim[sweep]'") from e
     study = load_study(args.study, default_system)
-    ssp = study.system if study.system is not None else default_system()
     out_dir = Path(args.out) if args.out else results_dir(f"sweep-{study.name}")
     progress = None if args.quiet else Progress(len(study.cases))
     if progress is not None:
         progress(0, 0)
     try:
-        table = run_sweep(study, ssp, out_dir, scheduler=args.scheduler, workers=args.workers,
+        table = run_sweep(study, study.system, out_dir, scheduler=args.scheduler, workers=args.workers,
                           resume=args.resume, keep_results=args.keep_results,
                           on_row=None if progress is None else (lambda row, done, failed: progress(done, failed)))
     finally:

@@ -80,7 +80,7 @@ class Study:
     path: Path
     name: str
     description: str
-    system: Path | None           # None: the default paper system
+    system: Path                  # the SSP the cases were checked against (default_system()'s if the file names none)
     replacements: dict            # role ("plant", "controller") -> FMU file replacing the SSD's
     couplings: list
     stop_time: float | None
@@ -239,12 +239,12 @@ def load_study(path, default_system=None):
     if not isinstance(vary, list) or not vary:
         _fail(path, "vary", "give at least one [[vary]] table (the parameters to vary)")
 
+    ssp = system if system is not None else default_system()
     study = Study(path=path, name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
-                  system=system, replacements=replacements, couplings=couplings, stop_time=stop_time, step=step,
+                  system=ssp, replacements=replacements, couplings=couplings, stop_time=stop_time, step=step,
                   parameter_set=parameter_set, overrides=dict(overrides), parameters=[], design=kind,
                   samples=samples, seed=seed, metrics=keep, divergence=thresholds,
                   predicted_bound=predicted_bound, limits=levels)
-    ssp = system if system is not None else default_system()
     with tempfile.TemporaryDirectory(prefix="cosim-study-") as workdir:
         structure = read_system_structure(ssp, Path(workdir))
         try:
