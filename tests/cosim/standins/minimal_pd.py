@@ -4,7 +4,7 @@ coordinate at the value measured at the start, recomputing its output at every s
 
 from pythonfmu import Fmi2Causality, Fmi2Slave
 
-from standin_common import add_real, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names, sensor_names, vector
+from standin_common import add_controller_signals, add_real, coordinates, reports_errors, sensor_names
 
 
 class MinimalPD(Fmi2Slave):
@@ -13,12 +13,10 @@ class MinimalPD(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = "Minimal controller: PD hold of the initial state, only the interface's signals"
         self.values = {}
-        for name in sensor_names():
-            add_real(self, name, Fmi2Causality.input, 0.0, "measured state")
-        for name in actuator_names():
-            add_real(self, name, Fmi2Causality.output, 0.0, "commanded generalised force")
+        add_controller_signals(self)
         add_real(self, "kp", Fmi2Causality.parameter, 40.0, "proportional gain")
         add_real(self, "kd", Fmi2Causality.parameter, 12.0, "derivative gain")
+        self.coordinates = coordinates()
         self.hold = None
 
     @reports_errors
@@ -26,10 +24,6 @@ class MinimalPD(Fmi2Slave):
         v = self.values
         if self.hold is None:
             self.hold = {name: v[name] for name in sensor_names()}
-        forces = iter(actuator_names())
-        pairs = [(x, xd) for position, _, velocity, _ in BASE_STATE
-                 for x, xd in zip(vector(position), vector(velocity))]
-        pairs += [(q, qd) for arm in ARMS for q, qd in zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS))]
-        for x, xd in pairs:
-            v[next(forces)] = v["kp"] * (self.hold[x] - v[x]) - v["kd"] * v[xd]
+        for x, xd, force in self.coordinates:
+            v[force] = v["kp"] * (self.hold[x] - v[x]) - v["kd"] * v[xd]
         return True

@@ -105,6 +105,14 @@ def damped_step(x, v, force, mass, damping, drift, h):
             v_end + (v - v_end) * decay)
 
 
+def add_controller_signals(slave):
+    """The controller role's signals: every measured state in, every generalised force out."""
+    for name in sensor_names():
+        add_real(slave, name, Fmi2Causality.input, 0.0, "measured state")
+    for name in actuator_names():
+        add_real(slave, name, Fmi2Causality.output, 0.0, "commanded generalised force")
+
+
 def add_real(slave, name, causality, start, description):
     """Register the Real `name`, stored in `slave.values` (structured names are no attributes)."""
     slave.values[name] = start

@@ -9,8 +9,8 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave
 
-from standin_common import (add_real, reports_errors, ARMS, BASE_STATE, N_JOINTS, actuator_names, arm_points,
-                            arm_sigma_min, sensor_names, vector)
+from standin_common import (add_controller_signals, add_real, coordinates, reports_errors, ARMS, N_JOINTS,
+                            arm_points, arm_sigma_min, sensor_names, vector)
 
 TASK_TIP = ("tip.position[1]", "tip.position[3]")      # the planar arms' selected task components
 
@@ -21,10 +21,7 @@ class StandinPD(Fmi2Slave):
         super().__init__(**kwargs)
         self.description = "Stand-in controller: sampled PD law on the UVMS interface"
         self.values = {}
-        for name in sensor_names():
-            add_real(self, name, Fmi2Causality.input, 0.0, "measured state")
-        for name in actuator_names():
-            add_real(self, name, Fmi2Causality.output, 0.0, "commanded generalised force")
+        add_controller_signals(self)
         for group in self._task_groups():
             for name in group:
                 add_real(self, "ref." + name, Fmi2Causality.output, 0.0, "desired task value")
@@ -35,6 +32,7 @@ class StandinPD(Fmi2Slave):
                                   ("scenario.amplitude", 0.2, "joint reference amplitude"),
                                   ("scenario.period", 4.0, "joint reference period")):
             add_real(self, name, Fmi2Causality.parameter, start, what)
+        self.coordinates = coordinates()
         self.hold = None   # base pose and joint angles measured at the start
 
     @staticmethod
@@ -85,13 +83,9 @@ class StandinPD(Fmi2Slave):
         v = self.values
         self._check_inputs()
         desired, q_ref = self._desired(t)
-        forces = iter(actuator_names())
-        for position, _, velocity, _ in BASE_STATE:
-            for x, xd in zip(vector(position), vector(velocity)):
-                v[next(forces)] = v["kp"] * (desired[x] - v[x]) - v["kd"] * v[xd]
-        for arm in ARMS:
-            for q, qd in zip(vector(f"{arm}.q", N_JOINTS), vector(f"{arm}.qd", N_JOINTS)):
-                v[next(forces)] = v["kp"] * (q_ref[q] - v[q]) - v["kd"] * v[qd]
+        target = {**desired, **q_ref}
+        for x, xd, force in self.coordinates:
+            v[force] = v["kp"] * (target[x] - v[x]) - v["kd"] * v[xd]
         for name in vector("base.position") + vector("base.rpy"):
             v["error." + name] = desired[name] - v[name]
         sigma = []
