@@ -25,6 +25,17 @@ def run(capsys, *args):
     return code, out, err
 
 
+def refused(capsys, *args, out):
+    """The message of a run refused before it starts: exit code 1, one line on stderr, and
+    summary.json saying so. A test checks the message's content."""
+    code, _, err = run(capsys, *args, "--out", out, "--quiet")
+    assert code == 1
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert json.loads((out / "summary.json").read_text()) == {"status": "failed",
+                                                              "error": err.strip()[len("error: "):]}
+    return err
+
+
 def read_csv(path):
     with open(path) as f:
         header = [h.strip('"') for h in f.readline().strip().split(",")]
@@ -136,11 +147,7 @@ def test_bad_ssd(capsys, ssd_dir, tmp_path, damage, message):
     (["--parameter-set", "storm"], "no parameter set 'storm' (available: paper, robustness)"),
 ])
 def test_bad_options(capsys, ssp_file, tmp_path, args, message):
-    code, _, err = run(capsys, ssp_file, *args, "--out", tmp_path, "--quiet")
-    assert code == 1
-    assert message in err and len(err.strip().splitlines()) == 1
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary == {"status": "failed", "error": err.strip()[len("error: "):]}
+    assert message in refused(capsys, ssp_file, *args, out=tmp_path)
 
 
 @pytest.mark.parametrize("content, message", [

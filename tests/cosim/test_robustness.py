@@ -17,7 +17,7 @@ import pytest
 from cosim import run as cli
 from cosim.results import CsvSink
 
-from .test_cli import read_csv, run
+from .test_cli import read_csv, refused, run
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,11 +39,8 @@ ROOT = Path(__file__).resolve().parents[2]
     (["--record-every", "0"], "record every = 0 must be a whole number >= 1"),
 ])
 def test_bad_numbers(capsys, ssp_file, tmp_path, args, message):
-    code, _, err = run(capsys, ssp_file, *args, "--out", tmp_path, "--quiet")
-    assert code == 1
-    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1, err
-    assert json.loads((tmp_path / "summary.json").read_text()) == {"status": "failed",
-                                                                    "error": err.strip()[len("error: "):]}
+    err = refused(capsys, ssp_file, *args, out=tmp_path)
+    assert message in err, err
 
 
 def test_messages_name_the_archive_not_its_extraction(capsys, ssp_file, tmp_path):
