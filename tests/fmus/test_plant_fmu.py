@@ -161,9 +161,17 @@ def test_a_thruster_plant_publishes_the_same_outputs_on_both_backends(thruster_p
     outputs = backend_outputs(thruster_plant_dir, parameters, inputs, {"thrusters.direct": direct})
     assert_same_outputs(outputs)
     published = dict(zip(outputs["names"], outputs["numpy"]))
-    if direct:   # command 1 within its limit, the others clipped
-        assert published["thruster.thrust[1]"] == pytest.approx(-0.6, rel=1e-6)
-        assert published["thruster.thrust[8]"] == pytest.approx(1.0, rel=1e-6)
+    if direct:   # each thrust: its command clipped to the thruster's limits, through the lag over 50 steps
+        import uvms
+
+        clipped = []
+        for i, thruster in enumerate(uvms.load_robot("paper_thrusters").thrusters, start=1):
+            command = inputs[f"thruster.command[{i}]"]
+            held = min(max(command, -thruster.reverse_limit), thruster.forward_limit)
+            lag = 1.0 - math.exp(-0.5 / thruster.time_constant) if thruster.time_constant > 0 else 1.0
+            assert published[f"thruster.thrust[{i}]"] == pytest.approx(held * lag, rel=1e-9), i
+            clipped.append(held != command)
+        assert any(clipped) and not all(clipped)
     else:
         assert published["thrusters.scale"] < 0.9
 
