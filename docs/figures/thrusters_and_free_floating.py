@@ -37,7 +37,6 @@ from tests.control.closed_loop import simulate  # noqa: E402
 HERE = Path(__file__).resolve().parent
 BUILD = ROOT / "build" / "docs_thrusters"
 SECONDS = 11.0
-PEAK = 0.40  # N: the largest thrust the paper scenario asks of one thruster (unlimited, printed below)
 
 
 def errors(run):
@@ -128,7 +127,8 @@ def limit_and_lag_sweeps():
     sized = uvms.load_robot("paper_thrusters")
     unlimited = with_thrusters(sized, forward_limit=math.inf, reverse_limit=math.inf, time_constant=0.0)
     _, log = loop(unlimited)
-    print(f"\npeak thrust demanded, unlimited instantaneous thrusters: {np.abs(log['thrust']).max():.3f} N")
+    peak = float(np.abs(log["thrust"]).max())   # the largest thrust the scenario asks of one thruster
+    print(f"\npeak thrust demanded, unlimited instantaneous thrusters: {peak:.3f} N")
     limits = [math.inf, 1.0, 0.6, 0.45, 0.4, 0.35, 0.3, 0.25, 0.2, 0.1]
     limit_rows = []
     for limit in limits:
@@ -147,12 +147,12 @@ def limit_and_lag_sweeps():
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
     finite = [(l, r) for l, r in limit_rows if math.isfinite(l)]
-    x = [l / PEAK for l, _ in finite]
+    x = [l / peak for l, _ in finite]
     for key, style in (("tip max [mm]", "o-"), ("base max [mm]", "s-")):
         left.semilogy(x, [r[key] for _, r in finite], style, label=key.replace(" [mm]", ""))
     left.axhline(limit_rows[0][1]["tip max [mm]"], color="C0", ls=":", lw=1, label="tip max, unlimited")
     left.axvline(1.0, color="k", ls="--", lw=0.8)
-    left.set_xlabel("forward limit / peak thrust demanded (0.40 N)")
+    left.set_xlabel(f"forward limit / peak thrust demanded ({peak:.2f} N)")
     left.set_ylabel("max error [mm]")
     left.set_title("saturation (τ = 0.02 s)", fontsize=10)
     left.legend(fontsize=8)
@@ -188,7 +188,7 @@ def free_floating_beside_base_controlled():
     rows, traces = [], {}
     for medium, environment in (("water", {}), ("vacuum", dict(density=0.0, gravity=(0.0, 0.0, 0.0)))):
         for mode in ("base-controlled", FREE_FLOATING):
-            run, log = loop(robot, environment, mode)
+            run, _ = loop(robot, environment, mode)
             row = errors(run)
             row["max abs u"] = float(np.abs(run.u).max())
             rows.append((f"{medium}, {mode}", row))
@@ -205,8 +205,8 @@ def free_floating_beside_base_controlled():
         names = run.task.names
         base_x, base_z = names.index("base.position[1]"), names.index("base.position[3]")
         pitch = names.index("base.rpy[2]")
-        drift = -1e3 * np.hypot(run.e_x[:, base_x], run.e_x[:, base_z])   # e_x = x_d − x, x_d = start
-        axes[0].plot(time, np.abs(drift), style, color=colour, label=label)
+        drift = 1e3 * np.hypot(run.e_x[:, base_x], run.e_x[:, base_z])   # e_x = x_d − x, x_d = start
+        axes[0].plot(time, drift, style, color=colour, label=label)
         axes[1].plot(time, -np.degrees(run.e_x[:, pitch]), style, color=colour, label=label)
         tips = run.columns("arm", "m")
         axes[2].semilogy(time, 1e3 * np.abs(run.e_x[:, tips]).max(axis=1) + 1e-9, style, color=colour, label=label)
