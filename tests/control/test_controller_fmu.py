@@ -173,3 +173,23 @@ def test_bad_parameters_are_refused_with_their_name(unzipped, capfd, reals, stri
         controller.initialise(reals, strings)
     assert refused.value.status in REFUSED
     assert message in capfd.readouterr().out
+
+
+@pytest.mark.parametrize("mode", ["base-controlled", "free-floating"])
+def test_initial_sigma_min_is_that_of_the_first_sample(unzipped, mode):
+    """W.sigma_min published after initialisation is σ_min of the W the first sample (t = 0, same
+    measured state) uses: in free-floating mode that W has the momentum rows, not [E6 0]."""
+    plant = Instance(unzipped["uvms_plant"], "plant")
+    plant.initialise()
+    controller = Instance(unzipped["rac_controller"], f"sigma_{mode}")
+    sensors = [v.name for v in controller.md.modelVariables
+               if v.causality == "input" and not v.name.startswith("ref_in.")]
+    measured = dict(zip(sensors, plant.fmu.getReal(plant.refs(sensors))))
+    controller.initialise({"T": T, **measured}, {"mode": mode})
+    [sigma] = controller.refs(["W.sigma_min"])
+    initial = controller.fmu.getReal([sigma])[0]
+    controller.fmu.doStep(0.0, T)
+    first = controller.fmu.getReal([sigma])[0]
+    for instance in (controller, plant):
+        instance.fmu.freeInstance()
+    assert initial > 0.0 and initial == pytest.approx(first, rel=1e-12)

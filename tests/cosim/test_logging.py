@@ -29,8 +29,9 @@ SCRIPT = textwrap.dedent("""
     try:
         fmu.doStep(0.0, 0.01)                   # refused, with a log message
     except FMICallException:
-        pass
-    print("survived")
+        print("survived")
+    else:
+        sys.exit("the step was not refused: nothing was logged through the proxy")
 """)
 
 

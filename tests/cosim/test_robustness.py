@@ -68,6 +68,22 @@ def test_record_every_keeps_the_metrics_of_every_row(capsys, ssp_file, tmp_path)
     assert (summaries[0]["rows"], summaries[1]["rows"]) == (106, 12)
 
 
+def test_record_every_across_the_loops_blocks(ssp_file, tmp_path):
+    """Past the loop's 512-row blocks: whatever N, the rows written are exactly rows 0, N, 2N, …
+    and the last of the full run, and the metrics (over every row) are bit for bit the full run's."""
+    from cosim.master import simulate
+
+    full = simulate(ssp_file, stop_time=1.3, step_size=0.001)
+    every = full.signals.view(np.float64).reshape(len(full.signals), -1)
+    for n in (7, 512, 2000):
+        rows = sorted(set(range(0, 1301, n)) | {1300})
+        for sink in (None, CsvSink(tmp_path / f"{n}.csv")):
+            some = simulate(ssp_file, stop_time=1.3, step_size=0.001, record_every=n, sink=sink)
+            assert some.rows == len(rows) and some.metrics == full.metrics
+        np.testing.assert_array_equal(np.loadtxt(tmp_path / f"{n}.csv", delimiter=",", skiprows=1, ndmin=2),
+                                      every[rows])
+
+
 def test_csv_sink_keeps_a_bounded_decimated_copy(tmp_path):
     sink = CsvSink(tmp_path / "r.csv", keep=100)
     sink.open(["time", "x"], {}, 1001)
